@@ -1,0 +1,32 @@
+# make demo: set up .venv, install spacebed, plan the default scenario end to end.
+# make test: set up .venv, install spacebed with its test extra, run the whole suite.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.spacebed-installed
+OUT ?= runs/demo
+
+.PHONY: demo test bench venv clean
+
+venv:
+	@if [ -d $(VENV) ] && ! $(BIN)/python -c "import sys" >/dev/null 2>&1; then \
+		echo "stale $(VENV): recreating"; rm -rf $(VENV); fi
+	@$(MAKE) --no-print-directory $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: venv
+	$(BIN)/spacebed summary
+
+test: venv
+	$(BIN)/python -m pytest
+
+bench: venv
+	$(BIN)/python -m benchmarks
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info
