@@ -270,8 +270,8 @@ class TensionLoopParams:
 
     natural_frequency_hz: float = 7.8
     damping_ratio: float = 0.15
-    effective_mass_kg: float = 1.5
-    pulley_friction_N: float = 3.0
+    effective_mass_kg: float = 0.5
+    pulley_friction_N: float = 2.0
     friction_compensation: float = 0.8
     friction_velocity_m_s: float = 1e-3
 
