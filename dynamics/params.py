@@ -259,7 +259,9 @@ class TensionLoopParams:
     - damping_ratio: closed-loop damping ratio (-); assumed, a light damping as
       the sharp peak of Fig. 14 suggests.
     - effective_mass_kg: inertia of pulleys and take-up reflected to the wire in
-      kg; the pay-out acceleration times it disturbs the tension; assumed.
+      kg; the pay-out acceleration times it disturbs the tension; assumed small
+      (the servo hides most of the pulley inertia), of the order that keeps the
+      rig within the paper's 0.06 rad agreement with simulation (Fig. 9).
     - pulley_friction_N: Coulomb friction of the pulleys, reflected to the wire,
       in N; assumed.
     - friction_compensation: fraction of the pulley friction the controller
@@ -270,9 +272,9 @@ class TensionLoopParams:
 
     natural_frequency_hz: float = 7.8
     damping_ratio: float = 0.15
-    effective_mass_kg: float = 0.5
-    pulley_friction_N: float = 2.0
-    friction_compensation: float = 0.8
+    effective_mass_kg: float = 0.2
+    pulley_friction_N: float = 1.0
+    friction_compensation: float = 0.9
     friction_velocity_m_s: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -313,8 +315,8 @@ class SuspensionArmParams:
     c_sl3_m: float = 0.05
     c_sl4_m: float = 0.05
     c_sl5_m: float = 0.05
-    delta_l_m: float = 0.10
-    lower: tuple[float, ...] = (-2.6, 0.10, -2.6, 0.10)
+    delta_l_m: float = 0.05
+    lower: tuple[float, ...] = (-2.6, 0.10, -2.6, 0.02)
     upper: tuple[float, ...] = (2.6, 1.60, 2.6, 1.20)
     speed_limits: tuple[float, ...] = (2.0, 1.5, 3.0, 1.5)
     acceleration_limits: tuple[float, ...] = (15.0, 10.0, 25.0, 10.0)
@@ -400,7 +402,9 @@ class TwoLinkParams:
     joint 2 and at the tip.  θ = 0 is the horizontal, outstretched arm along +x.
 
     Fields:
-    - link_lengths_m: l1, l2 in m; assumed (elbow-to-tip of the 3-D arm).
+    - link_lengths_m: l1, l2 in m; the paper's 1.4 m arm split so that the 0 g
+      response to a torque on joint 2 alone gives θ1/θ2 = −0.32/0.78 (paper
+      Fig. 9; fitted in studies/fig09.py).
     - link_masses_kg: uniform rods m_l1, m_l2 in kg; assumed.
     - joint2_mass_kg: m1, the motor of joint 2 (a point mass at joint 2) in kg; assumed.
     - tip_mass_kg: m2, the mass at the tip (a point) in kg; assumed.
@@ -409,7 +413,7 @@ class TwoLinkParams:
     - link_radius_m: rod radius for the link inertias in m; assumed.
     """
 
-    link_lengths_m: tuple[float, ...] = (0.5, 0.9)
+    link_lengths_m: tuple[float, ...] = (0.68, 0.72)
     link_masses_kg: tuple[float, ...] = (4.0, 4.0)
     joint2_mass_kg: float = 4.0
     tip_mass_kg: float = 6.0

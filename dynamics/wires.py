@@ -181,7 +181,7 @@ class TensionAllocator:
         solver.setup(P=sparse.csc_matrix(np.triu(hessian)), q=gradient, A=sparse.eye(nw, format="csc"),
                      l=self.lower_N, u=self.upper_N, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
                      polishing=False, max_iter=20000)
-        result = solver.solve()
+        result = solver.solve(raise_error=False)
         status = str(result.info.status)
         if result.x is None or not np.all(np.isfinite(result.x)):
             raise RuntimeError(f"tension allocation QP failed: OSQP status {status!r}")

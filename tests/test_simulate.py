@@ -1,0 +1,154 @@
+"""Forward simulation: invariants in 0 g, the paper's central claim on the ideal rig, bad input."""
+
+import numpy as np
+import pytest
+
+from dynamics.params import RigParams, TensionLoopParams
+from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
+from dynamics.simulate import SuspensionSchedule, TorqueSeries, simulate_ground, simulate_space
+from dynamics.testbed import suspension_for
+
+MOMENTUM_REL_TOL = 1e-8
+ENERGY_REL_TOL = 1e-8
+IDEAL_RIG_TOL_RAD = 1e-6
+
+
+def _bang_bang(amplitudes, switch_s, stop_s):
+    amplitudes = np.asarray(amplitudes, dtype=float)
+
+    def tau(t, q, v):
+        return amplitudes if t < switch_s else (-amplitudes if t < stop_s else 0.0 * amplitudes)
+    return tau
+
+
+def _dual_arm_start(robot):
+    return robot.configuration([0.2, 0.3, 0.8, 0.1, -0.5, 0.0, -0.2, 0.3, 0.8, -0.1, -0.5, 0.0])
+
+
+def test_free_floating_momentum_is_conserved_over_a_5s_manoeuvre():
+    robot = space_robot()
+    v0 = np.zeros(robot.model.nv)
+    v0[:6] = [0.01, -0.02, 0.005, 0.01, 0.02, -0.01]
+    v0[6:] = 0.05
+    tau = _bang_bang([3.0, 4.0, 2.0, 0.5, 0.5, 0.2, -3.0, 2.0, 2.0, 0.5, -0.5, 0.2], 2.5, 5.0)
+    result = simulate_space(robot, tau, (0.0, 5.0), _dual_arm_start(robot), v0, record_every=100)
+    assert result.success
+    h0 = result.momentum[0]
+    drift = np.abs(result.momentum - h0).max(axis=0)
+    assert np.all(drift[:3] <= MOMENTUM_REL_TOL * np.linalg.norm(h0[:3]))
+    assert np.all(drift[3:] <= MOMENTUM_REL_TOL * np.linalg.norm(h0[3:]))
+    assert np.ptp(result.q[:, 7:], axis=0).max() > 0.3  # the arms really moved
+
+
+def test_kinetic_energy_is_conserved_without_torque():
+    robot = space_robot()
+    v0 = np.zeros(robot.model.nv)
+    v0[6:] = np.linspace(-0.3, 0.3, 12)
+    result = simulate_space(robot, lambda t, q, v: np.zeros(12), (0.0, 5.0), _dual_arm_start(robot), v0,
+                            record_every=100)
+    energy = result.kinetic_energy
+    assert energy[0] > 0.1
+    assert np.abs(energy - energy[0]).max() <= ENERGY_REL_TOL * energy[0]
+
+
+@pytest.mark.parametrize("make_robot", [two_link_arm, single_arm, space_robot], ids=["two-link", "3-D arm",
+                                                                                   "free-floating"])
+def test_ideal_rig_reproduces_space(make_robot):
+    """Vertical wires, constant gravity-cancelling tensions, rigid links: ground = space."""
+    robot = make_robot()
+    n = len(robot.arm_joint_names)
+    amplitudes = np.zeros(n)
+    amplitudes[1::3] = 2.0
+    tau = _bang_bang(amplitudes, 1.0, 2.0)
+    q0 = robot.neutral() if n == 2 else robot.configuration(np.tile([0.2, 0.4, 1.0, 0.1, -0.5, 0.0], n // 6))
+    v0 = np.zeros(robot.model.nv)
+    space = simulate_space(robot, tau, (0.0, 2.5), q0, v0, dt=2e-3)
+    ground = simulate_ground(robot, RigParams(), suspension_for(robot, RigParams()), tau, (0.0, 2.5), q0, v0,
+                             dt=2e-3, ideal=True)
+    assert np.ptp(space.q[:, robot.arm_q_indices], axis=0).max() > 0.1
+    assert np.abs(ground.q - space.q).max() < IDEAL_RIG_TOL_RAD
+
+
+def test_without_wires_the_arm_falls_in_1g():
+    robot = two_link_arm()
+    tau = _bang_bang([0.0, 2.0], 1.0, 2.0)
+    q0, v0 = robot.neutral(), np.zeros(2)
+    space = simulate_space(robot, tau, (0.0, 1.0), q0, v0)
+    fallen = simulate_ground(robot, RigParams(), suspension_for(robot, RigParams()), tau, (0.0, 1.0), q0, v0,
+                             tensions_N=np.zeros(2), ideal=True)
+    assert np.abs(fallen.q - space.q).max() > 0.5
+
+
+def test_real_rig_approaches_space_as_its_imperfections_vanish():
+    robot = two_link_arm()
+    tau = _bang_bang([0.0, 1.0], 1.0, 2.0)
+    q0, v0 = robot.neutral(), np.zeros(2)
+    space = simulate_space(robot, tau, (0.0, 2.5), q0, v0)
+    errors = []
+    for loop in (TensionLoopParams(), TensionLoopParams(pulley_friction_N=0.0, effective_mass_kg=0.0)):
+        rig = RigParams(tension_loop=loop)
+        ground = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 2.5), q0, v0)
+        assert ground.success and ground.events == ()
+        assert ground.wire_inclination.max() < 5e-3
+        assert np.abs(ground.following_error).max() < 1e-2
+        errors.append(np.abs(ground.q - space.q).max())
+    assert 0.0 < errors[1] < errors[0] < 0.2
+    assert np.abs(ground.wire_tension - 78.48).max() < 1e-9  # no pulley inertia, no friction: constant
+
+
+def test_a_slack_wire_is_an_event_with_its_time():
+    robot = two_link_arm()
+    rig = RigParams()
+    tau = _bang_bang([0.0, 2.0], 0.2, 0.4)
+    result = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.4), robot.neutral(), np.zeros(2),
+                             tensions_N=np.array([2.0, 78.48]))
+    slack = [e for e in result.events if e.kind == "slack_wire"]
+    assert slack and slack[0].name == "gimbal_J2" and slack[0].time_s == 0.0
+
+
+def test_a_suspension_schedule_drives_the_suspension_arms():
+    robot = two_link_arm()
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    start = arms[0].inverse_kinematics(np.array([[0.5, 0.0, 1.0], [1.4, 0.0, 1.0]]))
+    t = np.arange(0.0, 0.51, 0.01)
+    target = start + np.array([0.0, 0.0, 0.0, 0.05])
+    schedule = SuspensionSchedule(t=t, q=np.tile(target, (t.size, 1)), v=np.zeros((t.size, 4)),
+                                  a=np.zeros((t.size, 4)))
+    result = simulate_ground(robot, rig, arms, lambda t, q, v: np.zeros(2), (0.0, 0.5), robot.neutral(),
+                             np.zeros(2), schedule=schedule)
+    assert result.suspension_q[-1, 3] == pytest.approx(target[3], abs=2e-3)
+    assert result.wire_inclination[-1, 1] == pytest.approx(np.arctan2(0.05, 1.5), abs=3e-3)
+
+
+@pytest.mark.parametrize(
+    ("call", "text"),
+    [
+        (lambda r: simulate_space(r, TorqueSeries([0.0, 1.0], np.zeros((2, 3))), (0, 1), r.neutral(), np.zeros(2)),
+         "TorqueSeries.tau has 3 columns: the robot has 2 arm joints"),
+        (lambda r: TorqueSeries([0.0, 1.0], np.zeros((3, 2))), r"TorqueSeries.tau has shape \(3, 2\)"),
+        (lambda r: simulate_space(r, lambda t, q, v: np.zeros(2), (0, 1), np.array([np.nan, 0.0]), np.zeros(2)),
+         "q0 and v0 must be finite"),
+        (lambda r: simulate_space(r, lambda t, q, v: np.zeros(2), (0, 1), r.neutral(), np.zeros(2), dt=-1e-3),
+         r"dt = -0.001: must be a finite step > 0 s"),
+        (lambda r: simulate_space(r, lambda t, q, v: np.zeros(3), (0, 1), r.neutral(), np.zeros(2)),
+         r"returned shape \(3,\): expected \(2,\)"),
+        (lambda r: simulate_space(r, lambda t, q, v: np.zeros(2), (1, 0), r.neutral(), np.zeros(2)),
+         "t_end > t_start"),
+        (lambda r: simulate_ground(r, RigParams(), suspension_for(r, RigParams()), lambda t, q, v: np.zeros(2),
+                                   (0, 0.06), r.neutral(), np.zeros(2), dt=3e-3), "must divide the rig's sampling"),
+    ],
+)
+def test_bad_input_names_what_is_wrong(call, text):
+    with pytest.raises(ValueError, match=text):
+        call(two_link_arm())
+
+
+def test_a_fixed_base_dual_arm_ground_run_has_all_four_wires():
+    robot = fixed_base_robot()
+    rig = RigParams()
+    tau = _bang_bang([1.0, 2.0, 1.0, 0.0, 0.2, 0.0] * 2, 0.2, 0.4)
+    result = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.4), _dual_arm_start(robot),
+                             np.zeros(12), record_every=10)
+    assert result.success
+    assert result.wire_tension.shape == (41, 4) and result.suspension_q.shape == (41, 8)
