@@ -256,12 +256,11 @@ class TensionLoopParams:
 
     Fields:
     - natural_frequency_hz: closed-loop natural frequency in Hz; paper Fig. 14 (7.8 Hz).
-    - damping_ratio: closed-loop damping ratio (-); assumed, a light damping as
-      the sharp peak of Fig. 14 suggests.
+    - damping_ratio: closed-loop damping ratio (-); assumed 0.1, a light damping
+      as the sharp peak of Fig. 14 suggests (spectral peak then at 7.7 Hz).
     - effective_mass_kg: inertia of pulleys and take-up reflected to the wire in
       kg; the pay-out acceleration times it disturbs the tension; assumed small
-      (the servo hides most of the pulley inertia), of the order that keeps the
-      rig within the paper's 0.06 rad agreement with simulation (Fig. 9).
+      (the servo hides most of the pulley inertia).
     - pulley_friction_N: Coulomb friction of the pulleys, reflected to the wire,
       in N; assumed.
     - friction_compensation: fraction of the pulley friction the controller
@@ -271,11 +270,11 @@ class TensionLoopParams:
     """
 
     natural_frequency_hz: float = 7.8
-    damping_ratio: float = 0.15
+    damping_ratio: float = 0.1
     effective_mass_kg: float = 0.2
     pulley_friction_N: float = 1.0
-    friction_compensation: float = 0.9
-    friction_velocity_m_s: float = 1e-3
+    friction_compensation: float = 0.95
+    friction_velocity_m_s: float = 5e-3
 
     def __post_init__(self) -> None:
         _check_finite(self)

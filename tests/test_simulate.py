@@ -7,6 +7,7 @@ from dynamics.params import RigParams, TensionLoopParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
 from dynamics.simulate import SuspensionSchedule, TorqueSeries, simulate_ground, simulate_space
 from dynamics.testbed import suspension_for
+from dynamics.wires import gimbal_positions
 
 MOMENTUM_REL_TOL = 1e-8
 ENERGY_REL_TOL = 1e-8
@@ -110,7 +111,7 @@ def test_a_suspension_schedule_drives_the_suspension_arms():
     robot = two_link_arm()
     rig = RigParams()
     arms = suspension_for(robot, rig)
-    start = arms[0].inverse_kinematics(np.array([[0.5, 0.0, 1.0], [1.4, 0.0, 1.0]]))
+    start = arms[0].inverse_kinematics(gimbal_positions(robot, robot.model.createData(), robot.neutral()))
     t = np.arange(0.0, 0.51, 0.01)
     target = start + np.array([0.0, 0.0, 0.0, 0.05])
     schedule = SuspensionSchedule(t=t, q=np.tile(target, (t.size, 1)), v=np.zeros((t.size, 4)),
@@ -118,7 +119,7 @@ def test_a_suspension_schedule_drives_the_suspension_arms():
     result = simulate_ground(robot, rig, arms, lambda t, q, v: np.zeros(2), (0.0, 0.5), robot.neutral(),
                              np.zeros(2), schedule=schedule)
     assert result.suspension_q[-1, 3] == pytest.approx(target[3], abs=2e-3)
-    assert result.wire_inclination[-1, 1] == pytest.approx(np.arctan2(0.05, 1.5), abs=3e-3)
+    assert result.wire_inclination[-1, 1] == pytest.approx(np.arctan2(0.05, 1.5), abs=3e-3)  # tip 1.5 m below
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,129 @@
+"""What a planning run returns: a :class:`Plan` with its status and named limits.
+
+A plan's trajectory is piecewise quadratic in the arm joints: on interval k,
+``[t_k, t_k+1]`` of length ``h``, the arm joints move with the constant
+acceleration ``a_k``.  The base of a free-floating robot follows from the
+momentum equations (zero momentum) and is stored at the knots.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of a plan, with the word used in report.json."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Worst value of one named limit.
+
+    - worst: the value closest to (or furthest beyond) its bound, in ``unit``.
+    - bound: the bound it is measured against, in ``unit``.
+    - margin: ``bound - |worst|`` style distance to the bound (negative: violated), in ``unit``.
+    - where: what the worst value belongs to (joint, wire, time).
+    """
+
+    name: str
+    unit: str
+    worst: float
+    bound: float
+    margin: float
+    where: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True if the limit holds (margin >= 0, with 1e-9 relative round-off)."""
+        return self.margin >= -1e-9 * max(1.0, abs(self.bound))
+
+    @property
+    def ratio(self) -> float:
+        """|worst| / bound (≤ 1 holds) for limits whose bound is positive."""
+        return abs(self.worst) / self.bound if self.bound > 0 else float("nan")
+
+    def to_dict(self) -> dict[str, object]:
+        return {"worst": self.worst, "bound": self.bound, "margin": self.margin, "unit": self.unit,
+                "ok": self.ok, "where": self.where}
+
+
+def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             labels: list[str]) -> LimitReport:
+    """The LimitReport of ``lower <= values <= upper``.
+
+    ``values`` shape (K, n); ``lower``/``upper`` broadcast to it; ``labels`` (n,)
+    names the columns.  The worst entry is the one with the smallest margin relative to its
+    half-range (so joints with different limits compare fairly).
+    """
+    values = np.atleast_2d(np.asarray(values, dtype=float))
+    lower = np.broadcast_to(np.asarray(lower, dtype=float), values.shape)
+    upper = np.broadcast_to(np.asarray(upper, dtype=float), values.shape)
+    margin = np.minimum(values - lower, upper - values)
+    margin = np.where(np.isnan(margin), -np.inf, margin)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    scale = np.where(finite, (upper - lower) / 2.0,
+                     np.maximum(np.abs(np.where(np.isfinite(upper), upper, lower)), 1.0))
+    k, j = np.unravel_index(int(np.argmin(margin / np.maximum(scale, 1e-12))), margin.shape)
+    closer_upper = upper[k, j] - values[k, j] <= values[k, j] - lower[k, j]
+    bound = upper[k, j] if closer_upper else lower[k, j]
+    return LimitReport(name=name, unit=unit, worst=float(values[k, j]), bound=float(bound),
+                       margin=float(margin[k, j]), where=f"{labels[j]} at sample {k}")
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """Solver statistics: name, iterations, wall times in s, return status text."""
+
+    name: str
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    return_status: str
+
+    def to_dict(self) -> dict[str, object]:
+        return {"name": self.name, "iterations": self.iterations, "solve_time_s": self.solve_time_s,
+                "build_time_s": self.build_time_s, "return_status": self.return_status}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned manoeuvre.
+
+    - status, message: outcome and a human sentence.
+    - t_knots: knot times in s, shape (N+1,).
+    - q_knots, v_knots: configurations (N+1, nq) and velocities (N+1, nv) in
+      Pinocchio's layout (free-flyer base first where the robot floats).
+    - a_arm: constant arm-joint accelerations per interval, rad/s², shape (N, n_arm).
+    - limits: the worst value of every named constraint at the knots.
+    - solver: statistics of the solve.
+    - decision: the raw decision vector (for warm starts).
+    """
+
+    status: PlanStatus
+    message: str
+    t_knots: np.ndarray
+    q_knots: np.ndarray
+    v_knots: np.ndarray
+    a_arm: np.ndarray
+    limits: tuple[LimitReport, ...]
+    solver: SolverStats
+    decision: np.ndarray = field(repr=False)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_knots[-1] - self.t_knots[0])
+
+    @property
+    def feasible(self) -> bool:
+        return self.status is PlanStatus.OK
+
+    def violated(self) -> list[LimitReport]:
+        """The named limits that do not hold."""
+        return [limit for limit in self.limits if not limit.ok]

@@ -1,0 +1,101 @@
+"""The study scripts against the paper's figures (Sec. IV, Figs. 9-14) and DESIGN.md §2.
+
+The studies run once per test session (module fixture): fig11, fig12 and
+fig13_14 reuse the one Fig. 9 ground simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from studies import STUDIES, run_study
+from studies.fig13_14 import amplitude_spectrum_N
+
+PAPER_THETA1_AT_2S_RAD = -0.32
+PAPER_THETA2_FINAL_RAD = 0.78
+PAPER_TENSION_PEAK_HZ = 7.8
+
+TOL = {
+    "fig09_angle_rad": 0.02,
+    "tension_peak_hz": 0.3,
+    "wire_residual_ratio": 1e-9,
+    "spectrum_amplitude_N": 1e-3,
+}
+
+EXPECTED = {
+    "fig09": ({"theta1_at_2s_space_rad", "theta2_final_space_rad", "theta1_at_2s_ground_rad",
+               "max_abs_diff_space_vs_ground_rad"}, {"fig09_joint_angles"}),
+    "fig11": ({"max_rotational_error_rad", "max_prismatic_error_m"}, {"fig11_following_errors"}),
+    "fig12": ({"max_inclination_rad"}, {"fig12_wire_inclination"}),
+    "fig13_14": ({"tension_peak_hz", "max_tension_variation_N"}, {"fig13_tension", "fig14_tension_spectrum"}),
+    "dd_torque_budget": ({"max_gravity_torque_ratio_without_wires", "max_gravity_torque_ratio_with_wires"},
+                         {"dd_torque_budget"}),
+}
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict[str, float]]]:
+    out_dir = tmp_path_factory.mktemp("studies") / "out"
+    return out_dir, {name: run_study(name, out_dir) for name in STUDIES}
+
+
+def test_fig09_space_simulation_reproduces_the_papers_angles(results):
+    figures = results[1]["fig09"]
+    assert figures["theta1_at_2s_space_rad"] == pytest.approx(PAPER_THETA1_AT_2S_RAD, abs=TOL["fig09_angle_rad"])
+    assert figures["theta2_final_space_rad"] == pytest.approx(PAPER_THETA2_FINAL_RAD, abs=TOL["fig09_angle_rad"])
+
+
+def test_fig09_ground_rig_moves_less_far_than_space(results):
+    """Pulley friction and inertia resist the motion: |θ1| on the rig stays below space."""
+    figures = results[1]["fig09"]
+    assert abs(figures["theta1_at_2s_ground_rad"]) < abs(figures["theta1_at_2s_space_rad"])
+
+
+def test_fig13_14_tension_spectrum_peaks_at_the_suspension_resonance(results):
+    peak = results[1]["fig13_14"]["tension_peak_hz"]
+    assert peak == pytest.approx(PAPER_TENSION_PEAK_HZ, abs=TOL["tension_peak_hz"])
+
+
+def test_amplitude_spectrum_recovers_a_sinusoid():
+    dt, frequency_hz, amplitude_N = 1e-3, 7.8, 0.25
+    t = np.arange(0.0, 3.0, dt)
+    frequency, spectrum = amplitude_spectrum_N(amplitude_N * np.sin(2 * np.pi * frequency_hz * t)[:, None], dt)
+    k = int(np.argmax(spectrum[:, 0]))
+    assert frequency[k] == pytest.approx(frequency_hz, abs=frequency[1])
+    assert spectrum[k, 0] == pytest.approx(amplitude_N, abs=TOL["spectrum_amplitude_N"])
+
+
+def test_dd_motors_cannot_hold_the_arm_but_the_wires_cancel_gravity(results):
+    figures = results[1]["dd_torque_budget"]
+    assert figures["max_gravity_torque_ratio_without_wires"] > 1.0
+    assert figures["max_gravity_torque_ratio_with_wires"] < TOL["wire_residual_ratio"]
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_each_study_writes_its_pngs_and_a_json_with_exactly_its_keys(results, name):
+    out_dir, figures = results
+    keys, pngs = EXPECTED[name]
+    written = json.loads((out_dir / f"{name}.json").read_text())
+    assert set(written) == keys
+    assert written == pytest.approx(figures[name])
+    assert all(np.isfinite(value) for value in written.values())
+    for png in pngs:
+        assert (out_dir / f"{png}.png").read_bytes()[:8] == PNG_SIGNATURE
+
+
+def test_the_registry_holds_exactly_the_documented_studies():
+    assert set(STUDIES) == set(EXPECTED)
+
+
+def test_unknown_study_error_lists_the_valid_names(tmp_path):
+    with pytest.raises(ValueError, match="unknown study 'fig10'") as error:
+        run_study("fig10", tmp_path / "never")
+    for name in STUDIES:
+        assert name in str(error.value)
+    assert not (tmp_path / "never").exists()
