@@ -1,0 +1,401 @@
+"""The optimal-control problem: build the NLP on the symbolic twin, solve it with IPOPT.
+
+Transcription (:class:`ConstantAccelerationCollocation`): inverse-dynamics
+collocation with piecewise-constant arm accelerations.  Knot variables are the
+arm joint angles and rates (and, for a free-floating robot, the base pose); per
+interval one constant acceleration ``a_k``.  The arm kinematics between knots
+are then exact and linear (``q+ = q + h v + h²/2 a``, ``v+ = v + h a``), and the
+dynamics enter only through the torques ``τ = ID(q, v, a)`` evaluated at both ends
+of every interval, where they are bounded.  For a free-floating base the
+inverse dynamics are the arm rows of the 0 g equations with the base
+acceleration from the base rows (zero external force on the base), and the base
+velocity from zero momentum; the base pose is integrated with the trapezoid
+rule on SE(3).  We chose this over multiple shooting of ABA by measurement
+(DESIGN.md §3: shooting needs Hessians of an RK4-of-ABA step, ~5 ms an interval;
+here the only nonlinear constraints are cheap inverse dynamics and rig
+kinematics, and the kinematic constraints are linear, which IPOPT converges
+on in few iterations from a minimum-jerk guess).
+
+Rig constraints come from the closed-form suspension IK inside the CasADi graph
+(suspension joints, their rates and accelerations by directional derivatives,
+their actuator forces by the suspension arms' RNEA), the verticality the
+servos' lag would give and the tension ripple of the tension-servo model.
+Every constraint has a name and a unit; :meth:`OCP.limit_reports` speaks of them
+by those names.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from dynamics.params import RigParams
+from dynamics.robot import RobotModel
+from dynamics.suspension import SuspensionArm
+from dynamics.symbolic import SymbolicModel, compile_function
+from dynamics.wires import constant_tensions
+from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
+
+GIMBAL_CLEARANCE_M = 0.10
+"""Least height of a suspension point above its gimbal, m; assumed (wire, gimbal and sensor)."""
+
+TORQUE_ENVELOPE = 0.98
+"""Fraction of the torque bound imposed at the knots, keeping 2 % for the variation
+of the inverse dynamics between knots (checked on the 1 ms grid by verification)."""
+
+
+@dataclass(frozen=True)
+class OCPSettings:
+    """Limits and weights the OCP needs (filled from a scenario).
+
+    Durations in s, torques in N·m, angles in rad, tensions in N.
+    """
+
+    duration_s: float | None
+    knots: int
+    torque_scale: float = 1.0
+    speed_scale: float = 1.0
+    gravity_margin_Nm: float = 0.5
+    inclination_rad: float = 0.005
+    weight_effort: float = 1.0
+    weight_base_attitude: float = 10.0
+    weight_smoothness: float = 0.01
+    max_iterations: int = 500
+    """IPOPT iteration cap; IPOPT runs with a limited-memory (L-BFGS) Hessian by
+    default: measured on the dual-arm reach (N = 40), exact Hessians cost 5.6 s an
+    iteration (95 s in all) against 0.13 s (3.4 s, 26 iterations) with compiled kernels."""
+    hessian_approximation: str = "limited-memory"
+    compile_kernels: bool = True
+
+
+@dataclass(frozen=True)
+class Goal:
+    """End conditions: arm joint targets (indices into the arm vector, values in rad)
+    and end-effector position targets (frame name → W position in m)."""
+
+    joints: dict[int, float]
+    positions: dict[str, np.ndarray]
+    waypoints: tuple[tuple[int, np.ndarray], ...] = ()
+    """(knot index, arm-joint vector in rad) the path passes through."""
+
+
+class _Kernels:
+    """Symbolic per-knot functions of one robot in 0 g (built once per robot)."""
+
+    def __init__(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams, compile_kernels: bool):
+        model0 = robot.model.copy()
+        model0.gravity = pin.Motion.Zero()
+        self.sym = SymbolicModel(model0)
+        self.robot = robot
+        nq, n = model0.nq, len(robot.arm_joint_names)
+        q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
+        if robot.floating:
+            mass = self.sym.crba()(q)
+            v_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ v_arm)
+            v = ca.vertcat(v_base, v_arm)
+            nle = self.sym.nonlinear_effects()(q, v)
+            a_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6])
+            a = ca.vertcat(a_base, a_arm)
+            tau = (mass @ a + nle)[6:]
+            qdot = _free_flyer_rate(q, v)
+        else:
+            v, a = v_arm, a_arm
+            tau = self.sym.rnea()(q, v, a)
+            qdot = v
+        build = _compiled if compile_kernels else (lambda fun: fun)
+        self.inverse_dynamics = build(ca.Function("inverse_dynamics", [q, v_arm, a_arm], [tau, v, a],
+                                                      ["q", "v_arm", "a_arm"], ["tau", "v", "a"]))
+        self.rig = build(self._rig_function(q, v_arm, a_arm, v, a, qdot, arms, rig))
+
+    def _rig_function(self, q, v_arm, a_arm, v, a, qdot, arms, rig) -> ca.Function:
+        gimbals = [self.sym.frame_position(f)(q) for f in self.robot.gimbal_frames]
+        g = ca.horzcat(*gimbals)
+        g_dot = ca.jtimes(g, q, qdot)
+        g_ddot = ca.jtimes(g_dot, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
+        s, s_dot, s_ddot, force = [], [], [], []
+        for i, arm in enumerate(arms):
+            joints = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
+            rate = ca.jtimes(joints, q, qdot)
+            accel = ca.jtimes(rate, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
+            s += [joints]
+            s_dot += [rate]
+            s_ddot += [accel]
+            force += [SymbolicModel(arm.model).rnea()(joints, rate, accel)]
+        horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
+        inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
+        return ca.Function(
+            "rig", [q, v_arm, a_arm],
+            [ca.vertcat(*s), ca.vertcat(*s_dot), ca.vertcat(*s_ddot), ca.vertcat(*force),
+             g[2, :].T, inclination.T, g_ddot[2, :].T],
+            ["q", "v_arm", "a_arm"],
+            ["s", "s_dot", "s_ddot", "s_force", "gimbal_z", "inclination", "gimbal_z_ddot"])
+
+
+def _compiled(fun: ca.Function) -> ca.Function:
+    """``fun`` compiled to C with its Jacobian (cached on disk by a hash of the code);
+    ``fun`` itself where no C compiler is available."""
+    try:
+        return compile_function(fun, with_jacobian=True)
+    except RuntimeError:
+        return fun
+
+
+def _free_flyer_rate(q: ca.SX, v: ca.SX) -> ca.SX:
+    """dq/dt of a free-flyer-first configuration for velocity v (local frame)."""
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    rotation = ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+    wx, wy, wz = v[3], v[4], v[5]
+    quat_rate = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
+                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
+    return ca.vertcat(rotation @ v[:3], quat_rate, v[6:])
+
+
+@dataclass
+class _Constraint:
+    name: str
+    unit: str
+    expr: ca.MX          # shape (n, K): column per sample
+    lower: np.ndarray    # (n,) or (n, K)
+    upper: np.ndarray
+    labels: list[str]
+
+
+class ConstantAccelerationCollocation:
+    """The transcription: knots (q, v), piecewise-constant accelerations, torques by
+    inverse dynamics at both ends of each interval.  Swappable: anything with
+    ``build(robot, arms, rig, settings, start_q, goal, guess_q)`` returning an OCP."""
+
+    name = "constant-acceleration inverse-dynamics collocation"
+
+    def build(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams, settings: OCPSettings,
+              start_q: np.ndarray, goal: Goal, guess_goal_q: np.ndarray) -> OCP:
+        return OCP(robot, arms, rig, settings, start_q, goal, guess_goal_q)
+
+
+class OCP:
+    """One built NLP; :meth:`solve` returns a :class:`Plan` (never None)."""
+
+    def __init__(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
+                 settings: OCPSettings, start_q: np.ndarray, goal: Goal, guess_goal_q: np.ndarray):
+        started = time.perf_counter()
+        self.robot, self.arms, self.rig, self.settings = robot, arms, rig, settings
+        self.kernels = _Kernels(robot, arms, rig, settings.compile_kernels)
+        self.start_q = np.asarray(start_q, dtype=float)
+        self.goal = goal
+        self._build(guess_goal_q)
+        self.build_time_s = time.perf_counter() - started
+
+    # --- building ---------------------------------------------------------------
+
+    def _build(self, guess_goal_q: np.ndarray) -> None:
+        robot, s = self.robot, self.settings
+        model = robot.model
+        N, n, nq = s.knots, len(robot.arm_joint_names), model.nq
+        arm_q = robot.arm_q_indices
+        Q = ca.MX.sym("Q", nq, N + 1)
+        V = ca.MX.sym("V", n, N + 1)
+        A = ca.MX.sym("A", n, N)
+        T = ca.MX.sym("T") if s.duration_s is None else ca.MX(s.duration_s)
+        h = T / N
+        variables = [ca.vec(Q), ca.vec(V), ca.vec(A)] + ([T] if s.duration_s is None else [])
+        self._shapes = (nq, n, N)
+        constraints: list[_Constraint] = []
+        equalities: list[ca.MX] = []
+
+        q_arm = Q[arm_q.tolist(), :]
+        equalities.append(ca.vec(q_arm[:, 1:] - q_arm[:, :-1] - h * V[:, :-1] - h**2 / 2 * A))
+        equalities.append(ca.vec(V[:, 1:] - V[:, :-1] - h * A))
+        id_start = self.kernels.inverse_dynamics.map(N)
+        tau0, v_full0, _ = id_start(Q[:, :-1], V[:, :-1], A)
+        tau1, v_full1, _ = id_start(Q[:, 1:], V[:, 1:], A)
+        if robot.floating:
+            integrate = self.kernels.sym.integrate().map(N)
+            step = ca.vertcat(h * (v_full0[:6, :] + v_full1[:6, :]) / 2, ca.MX.zeros(n, N))
+            equalities.append(ca.vec(Q[:7, 1:] - integrate(Q[:, :-1], step)[:7, :]))
+        equalities.append(Q[:, 0] - self.start_q)
+        equalities.append(V[:, 0])
+        equalities.append(V[:, -1])
+        for index, value in self.goal.joints.items():
+            equalities.append(Q[int(arm_q[index]), -1] - value)
+        for knot, arm_values in self.goal.waypoints:
+            equalities.append(Q[arm_q.tolist(), knot] - arm_values)
+        for frame, target in self.goal.positions.items():
+            equalities.append(self.kernels.sym.frame_position(frame)(Q[:, -1]) - target)
+
+        names = list(robot.arm_joint_names)
+        limit = model.effortLimit[robot.arm_v_indices] * s.torque_scale - s.gravity_margin_Nm
+        if np.any(limit <= 0.0):
+            limit = np.maximum(limit, 1e-6)
+        self.torque_bound = limit
+        taus = ca.horzcat(tau0, tau1)
+        constraints.append(_Constraint("dd_torque", "N·m", taus, -TORQUE_ENVELOPE * limit,
+                                       TORQUE_ENVELOPE * limit, names))
+        speed = model.velocityLimit[robot.arm_v_indices] * s.speed_scale
+        constraints.append(_Constraint("joint_speed", "rad/s", V, -speed, speed, names))
+        constraints.append(_Constraint("joint_position", "rad", q_arm, model.lowerPositionLimit[arm_q],
+                                       model.upperPositionLimit[arm_q], names))
+        constraints += self._rig_constraints(Q, V, A)
+
+        effort = ca.sumsqr((tau0 + tau1) / 2 / limit[:, None]) * h
+        smooth = ca.sumsqr(A) * h
+        objective = s.weight_effort * effort + s.weight_smoothness * smooth
+        if robot.floating:
+            objective += s.weight_base_attitude * 4 * ca.sumsqr(Q[3:6, :]) * h
+        if s.duration_s is None:
+            objective += T
+        self._constraints = constraints
+        g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in constraints])
+        n_eq = sum(e.numel() for e in equalities)
+        lbg = [np.zeros(n_eq)] + [_bounds(c, c.lower) for c in constraints]
+        ubg = [np.zeros(n_eq)] + [_bounds(c, c.upper) for c in constraints]
+        x = ca.vertcat(*variables)
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.lbx, self.ubx = np.full(x.numel(), -np.inf), np.full(x.numel(), np.inf)
+        if s.duration_s is None:
+            self.lbx[-1], self.ubx[-1] = 0.2, 120.0
+        self.nlp = {"x": x, "f": objective, "g": g}
+        self._report_fn = ca.Function("report", [x], [c.expr for c in constraints])
+        self.x0 = self._initial_guess(guess_goal_q)
+        self.n_variables, self.n_constraints = x.numel(), g.numel()
+        self.solver = ca.nlpsol("ocp", "ipopt", self.nlp, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+            "ipopt.mu_strategy": "adaptive", "ipopt.hessian_approximation": s.hessian_approximation})
+
+    def _rig_constraints(self, Q: ca.MX, V: ca.MX, A: ca.MX) -> list[_Constraint]:
+        rig, robot = self.rig, self.robot
+        N = self.settings.knots
+        p = rig.suspension_arm
+        rig_map = self.kernels.rig.map(N)
+        start = rig_map(Q[:, :-1], V[:, :-1], A)
+        end = rig_map(Q[:, 1:], V[:, 1:], A)
+        both = [ca.horzcat(a, b) for a, b in zip(start, end)]
+        s, s_dot, s_ddot, force, gimbal_z, inclination, gz_ddot = both
+        ns = len(self.arms)
+        labels = [n for arm in self.arms for n in arm.joint_names]
+        wires = list(robot.gimbal_frames)
+        nominal = constant_tensions(robot, rig.gravity_m_s2).tensions_N
+        self.nominal_tensions = nominal
+        loop = rig.tension_loop
+        friction = (1.0 - loop.friction_compensation) * loop.pulley_friction_N
+        room = np.minimum(rig.wires.usable_max_N - nominal, nominal - rig.wires.usable_min_N) - friction
+        self.tension_gain = loop.effective_mass_kg * tension_overshoot(loop.damping_ratio)
+        return [
+            _Constraint("suspension_range", "rad|m", s, np.tile(p.lower, ns), np.tile(p.upper, ns), labels),
+            _Constraint("suspension_speed", "rad/s|m/s", s_dot, -np.tile(p.speed_limits, ns),
+                        np.tile(p.speed_limits, ns), labels),
+            _Constraint("suspension_acceleration", "rad/s²|m/s²", s_ddot, -np.tile(p.acceleration_limits, ns),
+                        np.tile(p.acceleration_limits, ns), labels),
+            _Constraint("suspension_force", "N·m|N", force, -np.tile(p.force_limits, ns),
+                        np.tile(p.force_limits, ns), labels),
+            _Constraint("gimbal_below_suspension", "m", gimbal_z, np.full(len(wires), -np.inf),
+                        np.full(len(wires), rig.suspension_height_m - GIMBAL_CLEARANCE_M), wires),
+            _Constraint("wire_inclination", "rad", inclination, np.full(len(wires), -np.inf),
+                        np.full(len(wires), self.settings.inclination_rad), wires),
+            _Constraint("wire_tension", "N", nominal[:, None] + self.tension_gain * gz_ddot,
+                        nominal - room, nominal + room, wires),
+        ]
+
+    def _initial_guess(self, goal_q: np.ndarray) -> np.ndarray:
+        nq, n, N = self._shapes
+        duration = self.settings.duration_s or 4.0
+        tau = np.linspace(0.0, 1.0, N + 1)
+        shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        rate = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
+        arm_q = self.robot.arm_q_indices
+        delta = goal_q[arm_q] - self.start_q[arm_q]
+        Q = np.tile(self.start_q[:, None], (1, N + 1))
+        Q[arm_q, :] += delta[:, None] * shape[None, :]
+        V = delta[:, None] * rate[None, :]
+        A = np.diff(V, axis=1) / (duration / N)
+        parts = [Q.ravel(order="F"), V.ravel(order="F"), A.ravel(order="F")]
+        if self.settings.duration_s is None:
+            parts.append(np.array([duration]))
+        return np.concatenate(parts)
+
+    # --- solving ----------------------------------------------------------------
+
+    def solve(self, warm_start: Plan | None = None) -> Plan:
+        """Solve from the minimum-jerk guess, or from ``warm_start``'s decision and multipliers."""
+        args = dict(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        if warm_start is not None and warm_start.decision.size == self.x0.size:
+            args["x0"] = warm_start.decision
+        started = time.perf_counter()
+        try:
+            result = self.solver(**args)
+        except RuntimeError as error:
+            return self._failed(f"IPOPT raised: {error}", time.perf_counter() - started)
+        elapsed = time.perf_counter() - started
+        stats = self.solver.stats()
+        x = np.asarray(result["x"]).ravel()
+        limits = self.limit_reports(x)
+        return_status = str(stats.get("return_status", "unknown"))
+        violated = [l for l in limits if not l.ok]
+        equality_error = float(np.max(np.abs(np.asarray(result["g"]).ravel()[:self._n_equalities()]), initial=0.0))
+        if stats.get("success", False) and not violated and equality_error < 1e-5:
+            status, message = PlanStatus.OK, "every named limit holds at the knots"
+        else:
+            status = PlanStatus.INFEASIBLE
+            binding = ", ".join(f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})"
+                                for l in violated) or f"end conditions (error {equality_error:.3g})"
+            message = f"IPOPT: {return_status}; limits not met: {binding}"
+        return self._plan(x, status, message, limits,
+                          SolverStats("ipopt", int(stats.get("iter_count", 0)), elapsed, self.build_time_s,
+                                      return_status))
+
+    def _n_equalities(self) -> int:
+        return int(np.sum(self.lbg == self.ubg))
+
+    def _failed(self, message: str, elapsed: float) -> Plan:
+        return self._plan(self.x0, PlanStatus.FAILED, message, self.limit_reports(self.x0),
+                          SolverStats("ipopt", 0, elapsed, self.build_time_s, "exception"))
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Knot configurations (N+1, nq), arm rates (N+1, n), accelerations (N, n), duration (s)."""
+        nq, n, N = self._shapes
+        Q = x[:nq * (N + 1)].reshape(N + 1, nq)
+        V = x[nq * (N + 1):(nq + n) * (N + 1)].reshape(N + 1, n)
+        A = x[(nq + n) * (N + 1):(nq + n) * (N + 1) + n * N].reshape(N, n)
+        duration = float(x[-1]) if self.settings.duration_s is None else float(self.settings.duration_s)
+        return Q, V, A, duration
+
+    def limit_reports(self, x: np.ndarray) -> tuple[LimitReport, ...]:
+        """The worst value of every named constraint at the decision ``x``."""
+        values = self._report_fn(x)
+        values = values if isinstance(values, (list, tuple)) else [values]
+        reports = []
+        for c, value in zip(self._constraints, values):
+            value = np.asarray(value)
+            lower = c.lower if c.lower.ndim == 2 else c.lower[:, None]
+            upper = c.upper if c.upper.ndim == 2 else c.upper[:, None]
+            reports.append(worst_of(c.name, c.unit, value.T, lower.T, upper.T, c.labels))
+        return tuple(reports)
+
+    def _plan(self, x: np.ndarray, status: PlanStatus, message: str, limits: tuple[LimitReport, ...],
+              solver: SolverStats) -> Plan:
+        Q, V_arm, A, duration = self.unpack(x)
+        N = self.settings.knots
+        t = np.linspace(0.0, duration, N + 1)
+        v_full = np.array(self.kernels.inverse_dynamics.map(N + 1)(
+            Q.T, V_arm.T, np.hstack([A.T, A[-1:].T]))[1]).T
+        return Plan(status=status, message=message, t_knots=t, q_knots=Q, v_knots=v_full, a_arm=A,
+                    limits=limits, solver=solver, decision=x)
+
+
+def _bounds(c: _Constraint, bound: np.ndarray) -> np.ndarray:
+    rows, cols = c.expr.shape
+    full = np.broadcast_to(bound if bound.ndim == 2 else bound[:, None], (rows, cols))
+    return np.asarray(full, dtype=float).ravel(order="F")
+
+
+def tension_overshoot(damping_ratio: float) -> float:
+    """Peak of a second-order system's step response relative to its final value (-)."""
+    zeta = min(damping_ratio, 0.999999)
+    return 1.0 + float(np.exp(-zeta * np.pi / np.sqrt(1.0 - zeta**2)))

@@ -1,0 +1,159 @@
+"""Rig schedules of a plan: suspension-arm references, wire lengths and tensions.
+
+The suspension arms keep every wire vertical: their joints are the closed-form
+IK of the planned gimbal positions; rates are the IK's directional derivative
+along the gimbal velocities, accelerations the numerical derivative of those
+rates on the fine grid, actuator forces the suspension arms' inverse dynamics
+with the vertical wire pulls.  The predicted tension is the nominal
+gravity-cancelling tension plus the tension servo's response to the planned
+pay-out (dynamics.wires.tension_loop_derivative, RK4); the predicted
+inclination is the one a one-sample (10 ms) lag of the suspension point
+behind its gimbal would give.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from dynamics.params import RigParams
+from dynamics.robot import RobotModel
+from dynamics.simulate import SuspensionSchedule
+from dynamics.suspension import SuspensionArm
+from dynamics.wires import tension_loop_derivative
+from planner.trajectory import Samples
+
+_IK_STEP_S = 1e-6
+
+
+@dataclass(frozen=True)
+class RigSchedule:
+    """Rig series at K samples (shapes as plan.npz, DESIGN.md §5).
+
+    ``t`` (K,) s; ``gimbal_xyz``, ``suspension_point_xyz`` (K, nw, 3) m in W;
+    ``suspension_q/v/a`` (K, 4·ns) rad|m, /s, /s²; ``suspension_force`` (K, 4·ns)
+    N·m|N; ``wire_tension`` (K, nw) N; ``wire_length`` (K, nw) m;
+    ``wire_inclination`` (K, nw) rad (predicted from the servo lag).
+    """
+
+    t: np.ndarray
+    gimbal_xyz: np.ndarray
+    suspension_point_xyz: np.ndarray
+    suspension_q: np.ndarray
+    suspension_v: np.ndarray
+    suspension_a: np.ndarray
+    suspension_force: np.ndarray
+    wire_tension: np.ndarray
+    wire_length: np.ndarray
+    wire_inclination: np.ndarray
+    wire_names: tuple[str, ...]
+    suspension_joint_names: tuple[str, ...]
+
+    def every(self, step: int) -> RigSchedule:
+        """Every ``step``-th sample (e.g. 10 ms from a 1 ms grid)."""
+        fields = {name: value[::step] if isinstance(value, np.ndarray) else value
+                  for name, value in self.__dict__.items()}
+        return RigSchedule(**fields)
+
+    def suspension_references(self) -> SuspensionSchedule:
+        """The suspension-joint references for :func:`dynamics.simulate.simulate_ground`."""
+        return SuspensionSchedule(t=self.t, q=self.suspension_q, v=self.suspension_v, a=self.suspension_a)
+
+
+def _gimbal_motion(robot: RobotModel, samples: Samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    model, data = robot.model, robot.model.createData()
+    frames = [robot.frame_id(f) for f in robot.gimbal_frames]
+    shape = (samples.t.size, len(frames), 3)
+    position, velocity, acceleration = np.empty(shape), np.empty(shape), np.empty(shape)
+    world = pin.LOCAL_WORLD_ALIGNED
+    for k in range(samples.t.size):
+        pin.forwardKinematics(model, data, samples.q[k], samples.v[k], samples.a[k])
+        for j, frame in enumerate(frames):
+            position[k, j] = pin.updateFramePlacement(model, data, frame).translation
+            velocity[k, j] = pin.getFrameVelocity(model, data, frame, world).linear
+            acceleration[k, j] = pin.getFrameClassicalAcceleration(model, data, frame, world).linear
+    return position, velocity, acceleration
+
+
+def _predicted_tension(rig: RigParams, nominal_N: np.ndarray, t: np.ndarray, payout_rate: np.ndarray) -> np.ndarray:
+    state = np.zeros((nominal_N.size, 2))
+    tension = np.empty_like(payout_rate)
+    tension[0] = nominal_N
+    loop = rig.tension_loop
+    for k in range(t.size - 1):
+        dt = t[k + 1] - t[k]
+        rate_mid = 0.5 * (payout_rate[k] + payout_rate[k + 1])
+        k1 = tension_loop_derivative(loop, state, payout_rate[k])
+        k2 = tension_loop_derivative(loop, state + dt / 2 * k1, rate_mid)
+        k3 = tension_loop_derivative(loop, state + dt / 2 * k2, rate_mid)
+        k4 = tension_loop_derivative(loop, state + dt * k3, payout_rate[k + 1])
+        state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        tension[k + 1] = nominal_N + state[:, 0]
+    return tension
+
+
+def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
+                 nominal_N: np.ndarray) -> RigSchedule:
+    """Rig series for the planned ``samples`` (a fine, uniform grid, e.g. 1 ms).
+
+    Raises SuspensionReachError (a ValueError) if a suspension arm cannot follow.
+    """
+    g, g_dot, _ = _gimbal_motion(robot, samples)
+    joints, rates = [], []
+    for i, arm in enumerate(arms):
+        pair, pair_dot = g[:, 2 * i:2 * i + 2], g_dot[:, 2 * i:2 * i + 2]
+        joints.append(arm.inverse_kinematics_series(pair))
+        ahead = arm.inverse_kinematics_series(pair + _IK_STEP_S * pair_dot)
+        behind = arm.inverse_kinematics_series(pair - _IK_STEP_S * pair_dot)
+        rates.append((ahead - behind) / (2 * _IK_STEP_S))
+    s, s_dot = np.hstack(joints), np.hstack(rates)
+    s_ddot = np.gradient(s_dot, samples.t, axis=0)
+    points = g.copy()
+    points[:, :, 2] = rig.suspension_height_m
+    length = rig.suspension_height_m - g[:, :, 2]
+    tension = _predicted_tension(rig, nominal_N, samples.t, -g_dot[:, :, 2])
+    force = np.empty_like(s)
+    for i, arm in enumerate(arms):
+        for k in range(samples.t.size):
+            pull = np.zeros((2, 3))
+            pull[:, 2] = -tension[k, 2 * i:2 * i + 2]
+            cols = slice(4 * i, 4 * i + 4)
+            force[k, cols] = arm.inverse_dynamics(s[k, cols], s_dot[k, cols], s_ddot[k, cols], pull)
+    horizontal_speed = np.linalg.norm(g_dot[:, :, :2], axis=-1)
+    return RigSchedule(
+        t=samples.t, gimbal_xyz=g, suspension_point_xyz=points, suspension_q=s, suspension_v=s_dot,
+        suspension_a=s_ddot, suspension_force=force, wire_tension=tension, wire_length=length,
+        wire_inclination=np.arctan(rig.sample_period_s * horizontal_speed / length),
+        wire_names=tuple(robot.gimbal_frames),
+        suspension_joint_names=tuple(n for arm in arms for n in arm.joint_names))
+
+
+def write_rig_csv(schedule: RigSchedule, folder: Path, arms: tuple[SuspensionArm, ...]) -> list[Path]:
+    """One CSV per rig controller (each suspension arm, each tension servo) in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for i, arm in enumerate(arms):
+        cols = range(4 * i, 4 * i + 4)
+        header = ["t_s"] + [f"{schedule.suspension_joint_names[c]}/{kind}" for kind in ("q", "v", "a", "force")
+                            for c in cols]
+        rows = np.column_stack([schedule.t] + [series[:, list(cols)] for series in (
+            schedule.suspension_q, schedule.suspension_v, schedule.suspension_a, schedule.suspension_force)])
+        written.append(_write(folder / f"suspension_arm_{arm.name}.csv", header, rows))
+    for j, wire in enumerate(schedule.wire_names):
+        header = ["t_s", "tension_setpoint_N", "tension_predicted_N", "wire_length_m"]
+        rows = np.column_stack([schedule.t, np.full(schedule.t.size, schedule.wire_tension[0, j]),
+                                schedule.wire_tension[:, j], schedule.wire_length[:, j]])
+        written.append(_write(folder / f"tension_servo_{wire.replace('/', '_')}.csv", header, rows))
+    return written
+
+
+def _write(path: Path, header: list[str], rows: np.ndarray) -> Path:
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        writer.writerows([[f"{x:.9g}" for x in row] for row in rows])
+    return path

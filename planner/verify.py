@@ -1,0 +1,159 @@
+"""Verification by forward simulation: plan vs space vs ground, every limit on a 1 ms grid.
+
+The planned torques (0 g inverse dynamics at the middle of every 1 ms step, held
+over the step) are replayed open loop in the space simulation and in the
+ground-rig simulation.  On the rig the suspension arms follow the measured arm
+(references from the IK of the measured gimbals every 10 ms, as the paper's
+DSP computes them) by default; ``suspension="schedule"`` makes them play the
+plan's rig schedule instead, which adds the open-loop drift of the arm from
+its plan to the wire inclination.  Optionally a joint-space
+tracking controller (PD around the plan plus the planned torque, clipped to the
+DD limits) closes the loop.  Every named limit is checked on the 1 ms grid in
+the simulations; a plan whose check fails is reported as failed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from dynamics.simulate import SimulationResult, TorqueSeries, simulate_ground, simulate_space
+from planner.ocp import GIMBAL_CLEARANCE_M
+from planner.pipeline import FINE_STEP_S, Setup, fine_times
+from planner.plan import LimitReport, Plan, worst_of
+from planner.rig import RigSchedule
+from planner.trajectory import Samples, sample_plan
+
+TRACKING_STIFFNESS_S2 = 100.0
+"""Tracking controller: joint stiffness per unit inertia, 1/s² (10 rad/s bandwidth); assumed."""
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Outcome of the check: ``ok``, the limits on the 1 ms grid, the fidelity figures
+    (DESIGN.md §5 keys) and the series behind them (arm joints, 1 ms grid)."""
+
+    ok: bool
+    limits: tuple[LimitReport, ...]
+    fidelity: dict[str, float]
+    t: np.ndarray
+    q_plan: np.ndarray
+    q_space: np.ndarray
+    q_ground: np.ndarray
+    space: SimulationResult
+    ground: SimulationResult
+    message: str
+
+    def violated(self) -> list[LimitReport]:
+        return [limit for limit in self.limits if not limit.ok]
+
+
+def _torque_input(setup: Setup, plan: Plan, planned: Samples, tracking: bool):
+    mids = planned.t[:-1] + 0.5 * np.diff(planned.t)
+    feedforward = TorqueSeries(planned.t[:-1], sample_plan(plan, setup.robot, mids).tau, "zoh")
+    if not tracking:
+        return feedforward
+    robot = setup.robot
+    arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
+    limit = robot.model.effortLimit[arm_v]
+    model, data = robot.model, robot.model.createData()
+
+    def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        k = min(int(round(t / FINE_STEP_S)), planned.t.size - 1)
+        inertia = np.diag(pin.crba(model, data, q))[arm_v]
+        error_q = planned.q[k, arm_q] - q[arm_q]
+        error_v = planned.v[k, arm_v] - v[arm_v]
+        correction = inertia * (TRACKING_STIFFNESS_S2 * error_q + 2.0 * np.sqrt(TRACKING_STIFFNESS_S2) * error_v)
+        return np.clip(feedforward(t) + correction, -limit, limit)
+    return controller
+
+
+def attitude_angle(base_pose: np.ndarray) -> np.ndarray:
+    """Angle (rad) of each base orientation (K, 7) from the first one."""
+    start = pin.Quaternion(base_pose[0, 6], *base_pose[0, 3:6])
+    return np.array([start.angularDistance(pin.Quaternion(p[6], *p[3:6])) for p in base_pose])
+
+
+def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
+    robot = setup.robot
+    model, data = robot.model, robot.model.createData()
+    frames = [robot.frame_id(f) for f in robot.ee_frames]
+    out = np.empty((q.shape[0], len(frames), 3))
+    for k in range(q.shape[0]):
+        pin.framesForwardKinematics(model, data, q[k])
+        out[k] = [data.oMf[f].translation for f in frames]
+    return out
+
+
+def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fine: RigSchedule) -> list[LimitReport]:
+    robot, rig, s = setup.robot, setup.rig, setup.scenario.limits
+    model = robot.model
+    arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
+    names = list(robot.arm_joint_names)
+    torque = model.effortLimit[arm_v] * s.torque_scale - s.gravity_margin_Nm
+    speed = model.velocityLimit[arm_v] * s.speed_scale
+    p = rig.suspension_arm
+    ns = len(setup.arms)
+    joints = list(fine.suspension_joint_names)
+    wires = list(fine.wire_names)
+    both_q = np.vstack([space.q[:, arm_q], ground.q[:, arm_q]])
+    both_v = np.vstack([space.v[:, arm_v], ground.v[:, arm_v]])
+    return [
+        worst_of("dd_torque", "N·m", space.tau, -torque, torque, names),
+        worst_of("joint_speed", "rad/s", both_v, -speed, speed, names),
+        worst_of("joint_position", "rad", both_q, model.lowerPositionLimit[arm_q], model.upperPositionLimit[arm_q],
+                 names),
+        worst_of("suspension_range", "rad|m", np.vstack([fine.suspension_q, ground.suspension_q]),
+                 np.tile(p.lower, ns), np.tile(p.upper, ns), joints),
+        worst_of("suspension_speed", "rad/s|m/s", fine.suspension_v, -np.tile(p.speed_limits, ns),
+                 np.tile(p.speed_limits, ns), joints),
+        worst_of("suspension_acceleration", "rad/s²|m/s²", fine.suspension_a, -np.tile(p.acceleration_limits, ns),
+                 np.tile(p.acceleration_limits, ns), joints),
+        worst_of("suspension_force", "N·m|N", fine.suspension_force, -np.tile(p.force_limits, ns),
+                 np.tile(p.force_limits, ns), joints),
+        worst_of("gimbal_below_suspension", "m", fine.gimbal_xyz[:, :, 2], -np.inf,
+                 rig.suspension_height_m - GIMBAL_CLEARANCE_M, wires),
+        worst_of("wire_inclination", "rad", ground.wire_inclination, -np.inf, s.inclination_rad, wires),
+        worst_of("wire_tension", "N", ground.wire_tension, rig.wires.usable_min_N, rig.wires.usable_max_N, wires),
+    ]
+
+
+def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
+           suspension: str = "measured") -> Verification:
+    """Replay ``plan`` in space and on the rig; ``fine`` is its rig schedule on the 1 ms grid."""
+    if suspension not in ("measured", "schedule"):
+        raise ValueError(f"suspension = {suspension!r}: allowed 'measured', 'schedule'")
+    robot = setup.robot
+    t = fine_times(plan)
+    planned = sample_plan(plan, robot, t)
+    tau = _torque_input(setup, plan, planned, tracking)
+    q0, v0 = planned.q[0], planned.v[0]
+    span = (0.0, float(t[-1]))
+    step = float(t[1] - t[0])
+    space = simulate_space(robot, tau, span, q0, v0, dt=step)
+    per_sample = int(round(setup.rig.sample_period_s / step))
+    ground = simulate_ground(robot, setup.rig, setup.arms, tau, span, q0, v0, dt=step,
+                             tensions_N=setup.nominal_tensions_N,
+                             schedule=(fine.every(per_sample).suspension_references()
+                                       if suspension == "schedule" else None))
+    arm_q = robot.arm_q_indices
+    limits = tuple(_limits(setup, space, ground, fine))
+    ee_space, ee_ground = _ee_positions(setup, space.q[::10]), _ee_positions(setup, ground.q[::10])
+    drift = float(attitude_angle(space.base_pose)[-1]) if robot.floating else 0.0
+    planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
+    fidelity = {
+        "max_joint_error_plan_vs_space_rad": float(np.abs(space.q[:, arm_q] - planned.q[:, arm_q]).max()),
+        "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:, arm_q] - ground.q[:, arm_q]).max()),
+        "max_ee_error_space_vs_ground_m": float(np.linalg.norm(ee_space - ee_ground, axis=-1).max()),
+        "base_attitude_drift_rad": drift,
+        "planned_base_attitude_drift_rad": planned_drift,
+    }
+    problems = [f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})" for l in limits if not l.ok]
+    problems += [f"simulation stopped: {r.message}" for r in (space, ground) if not r.success]
+    problems += [f"rig event {e.kind} on {e.name} at {e.time_s:.3f} s" for e in ground.events]
+    message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
+    return Verification(ok=not problems, limits=limits, fidelity=fidelity, t=t, q_plan=planned.q[:, arm_q],
+                        q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q], space=space, ground=ground,
+                        message=message)
