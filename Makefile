@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: venv
-	$(BIN)/spacebed summary
+	$(BIN)/spacebed plan dual-arm-reach --out $(OUT) --force
 
 test: venv
 	$(BIN)/python -m pytest

@@ -43,6 +43,10 @@ from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
 GIMBAL_CLEARANCE_M = 0.10
 """Least height of a suspension point above its gimbal, m; assumed (wire, gimbal and sensor)."""
 
+MIN_TIME_REGULARIZATION = 1e-3
+"""Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
+small enough that T decides, large enough to keep the optimum unique."""
+
 TORQUE_ENVELOPE = 0.98
 """Fraction of the torque bound imposed at the knots, keeping 2 % for the variation
 of the inverse dynamics between knots (checked on the 1 ms grid by verification)."""
@@ -249,7 +253,7 @@ class OCP:
         if robot.floating:
             objective += s.weight_base_attitude * 4 * ca.sumsqr(Q[3:6, :]) * h
         if s.duration_s is None:
-            objective += T
+            objective = MIN_TIME_REGULARIZATION * objective + T
         self._constraints = constraints
         g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in constraints])
         n_eq = sum(e.numel() for e in equalities)
@@ -334,7 +338,7 @@ class OCP:
             return self._failed(f"IPOPT raised: {error}", time.perf_counter() - started)
         elapsed = time.perf_counter() - started
         stats = self.solver.stats()
-        x = np.asarray(result["x"]).ravel()
+        x = self._round_duration(np.asarray(result["x"]).ravel())
         limits = self.limit_reports(x)
         return_status = str(stats.get("return_status", "unknown"))
         violated = [l for l in limits if not l.ok]
@@ -349,6 +353,25 @@ class OCP:
         return self._plan(x, status, message, limits,
                           SolverStats("ipopt", int(stats.get("iter_count", 0)), elapsed, self.build_time_s,
                                       return_status))
+
+    def _round_duration(self, x: np.ndarray) -> np.ndarray:
+        """Minimum time: stretch the solution to the next multiple of the rig's sampling
+        period (so the 10 ms controllers and the 1 ms checks see whole samples):
+        same path, rates scaled by c = T/T', accelerations by c²."""
+        if self.settings.duration_s is not None:
+            return x
+        period = self.rig.sample_period_s
+        nq, n, N = self._shapes
+        duration = float(x[-1])
+        rounded = period * np.ceil(duration / period - 1e-9)
+        c = duration / rounded
+        x = x.copy()
+        v_slice = slice(nq * (N + 1), (nq + n) * (N + 1))
+        a_slice = slice((nq + n) * (N + 1), (nq + n) * (N + 1) + n * N)
+        x[v_slice] *= c
+        x[a_slice] *= c * c
+        x[-1] = rounded
+        return x
 
     def _n_equalities(self) -> int:
         return int(np.sum(self.lbg == self.ubg))

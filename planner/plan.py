@@ -55,11 +55,11 @@ class LimitReport:
 
 
 def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-             labels: list[str]) -> LimitReport:
+             labels: list[str], times: np.ndarray | None = None) -> LimitReport:
     """The LimitReport of ``lower <= values <= upper``.
 
     ``values`` shape (K, n); ``lower``/``upper`` broadcast to it; ``labels`` (n,)
-    names the columns.  The worst entry is the one with the smallest margin relative to its
+    names the columns, ``times`` (K,) in s, if given, the rows.  The worst entry is the one with the smallest margin relative to its
     half-range (so joints with different limits compare fairly).
     """
     values = np.atleast_2d(np.asarray(values, dtype=float))
@@ -74,7 +74,8 @@ def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper:
     closer_upper = upper[k, j] - values[k, j] <= values[k, j] - lower[k, j]
     bound = upper[k, j] if closer_upper else lower[k, j]
     return LimitReport(name=name, unit=unit, worst=float(values[k, j]), bound=float(bound),
-                       margin=float(margin[k, j]), where=f"{labels[j]} at sample {k}")
+                       margin=float(margin[k, j]),
+                       where=f"{labels[j]} at " + (f"t = {times[k]:.3f} s" if times is not None else f"sample {k}"))
 
 
 @dataclass(frozen=True)

@@ -98,25 +98,28 @@ def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fin
     ns = len(setup.arms)
     joints = list(fine.suspension_joint_names)
     wires = list(fine.wire_names)
+    t, t2 = space.t, np.concatenate([space.t, ground.t])
     both_q = np.vstack([space.q[:, arm_q], ground.q[:, arm_q]])
     both_v = np.vstack([space.v[:, arm_v], ground.v[:, arm_v]])
+    tension = rig.wires
     return [
-        worst_of("dd_torque", "N·m", space.tau, -torque, torque, names),
-        worst_of("joint_speed", "rad/s", both_v, -speed, speed, names),
+        worst_of("dd_torque", "N·m", space.tau, -torque, torque, names, t),
+        worst_of("joint_speed", "rad/s", both_v, -speed, speed, names, t2),
         worst_of("joint_position", "rad", both_q, model.lowerPositionLimit[arm_q], model.upperPositionLimit[arm_q],
-                 names),
+                 names, t2),
         worst_of("suspension_range", "rad|m", np.vstack([fine.suspension_q, ground.suspension_q]),
-                 np.tile(p.lower, ns), np.tile(p.upper, ns), joints),
+                 np.tile(p.lower, ns), np.tile(p.upper, ns), joints, np.concatenate([fine.t, ground.t])),
         worst_of("suspension_speed", "rad/s|m/s", fine.suspension_v, -np.tile(p.speed_limits, ns),
-                 np.tile(p.speed_limits, ns), joints),
+                 np.tile(p.speed_limits, ns), joints, fine.t),
         worst_of("suspension_acceleration", "rad/s²|m/s²", fine.suspension_a, -np.tile(p.acceleration_limits, ns),
-                 np.tile(p.acceleration_limits, ns), joints),
+                 np.tile(p.acceleration_limits, ns), joints, fine.t),
         worst_of("suspension_force", "N·m|N", fine.suspension_force, -np.tile(p.force_limits, ns),
-                 np.tile(p.force_limits, ns), joints),
+                 np.tile(p.force_limits, ns), joints, fine.t),
         worst_of("gimbal_below_suspension", "m", fine.gimbal_xyz[:, :, 2], -np.inf,
-                 rig.suspension_height_m - GIMBAL_CLEARANCE_M, wires),
-        worst_of("wire_inclination", "rad", ground.wire_inclination, -np.inf, s.inclination_rad, wires),
-        worst_of("wire_tension", "N", ground.wire_tension, rig.wires.usable_min_N, rig.wires.usable_max_N, wires),
+                 rig.suspension_height_m - GIMBAL_CLEARANCE_M, wires, fine.t),
+        worst_of("wire_inclination", "rad", ground.wire_inclination, -np.inf, s.inclination_rad, wires, ground.t),
+        worst_of("wire_tension", "N", ground.wire_tension, tension.usable_min_N, tension.usable_max_N, wires,
+                 ground.t),
     ]
 
 
