@@ -169,6 +169,7 @@ class _Constraint:
     lower: np.ndarray    # (n,) or (n, K)
     upper: np.ndarray
     labels: list[str]
+    as_variable_bounds: bool = False   # imposed through lbx/ubx, reported like the others
 
 
 class ConstantAccelerationCollocation:
@@ -242,9 +243,9 @@ class OCP:
         constraints.append(_Constraint("dd_torque", "N·m", taus, -TORQUE_ENVELOPE * limit,
                                        TORQUE_ENVELOPE * limit, names))
         speed = model.velocityLimit[robot.arm_v_indices] * s.speed_scale
-        constraints.append(_Constraint("joint_speed", "rad/s", V, -speed, speed, names))
+        constraints.append(_Constraint("joint_speed", "rad/s", V, -speed, speed, names, as_variable_bounds=True))
         constraints.append(_Constraint("joint_position", "rad", q_arm, model.lowerPositionLimit[arm_q],
-                                       model.upperPositionLimit[arm_q], names))
+                                       model.upperPositionLimit[arm_q], names, as_variable_bounds=True))
         constraints += self._rig_constraints(Q, V, A)
 
         effort = ca.sumsqr((tau0 + tau1) / 2 / limit[:, None]) * h
@@ -255,13 +256,19 @@ class OCP:
         if s.duration_s is None:
             objective = MIN_TIME_REGULARIZATION * objective + T
         self._constraints = constraints
-        g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in constraints])
+        general = [c for c in constraints if not c.as_variable_bounds]
+        g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in general])
         n_eq = sum(e.numel() for e in equalities)
-        lbg = [np.zeros(n_eq)] + [_bounds(c, c.lower) for c in constraints]
-        ubg = [np.zeros(n_eq)] + [_bounds(c, c.upper) for c in constraints]
+        lbg = [np.zeros(n_eq)] + [_bounds(c, c.lower) for c in general]
+        ubg = [np.zeros(n_eq)] + [_bounds(c, c.upper) for c in general]
         x = ca.vertcat(*variables)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbx, self.ubx = np.full(x.numel(), -np.inf), np.full(x.numel(), np.inf)
+        q_rows = (np.arange(N + 1)[:, None] * nq + arm_q[None, :]).ravel()
+        self.lbx[q_rows] = np.tile(model.lowerPositionLimit[arm_q], N + 1)
+        self.ubx[q_rows] = np.tile(model.upperPositionLimit[arm_q], N + 1)
+        v_rows = slice(nq * (N + 1), (nq + n) * (N + 1))
+        self.lbx[v_rows], self.ubx[v_rows] = np.tile(-speed, N + 1), np.tile(speed, N + 1)
         if s.duration_s is None:
             self.lbx[-1], self.ubx[-1] = 0.2, 120.0
         self.nlp = {"x": x, "f": objective, "g": g}
@@ -280,8 +287,10 @@ class OCP:
         rig_map = self.kernels.rig.map(N)
         start = rig_map(Q[:, :-1], V[:, :-1], A)
         end = rig_map(Q[:, 1:], V[:, 1:], A)
+        knots = [ca.horzcat(a, b[:, -1]) for a, b in zip(start, end)]
         both = [ca.horzcat(a, b) for a, b in zip(start, end)]
-        s, s_dot, s_ddot, force, gimbal_z, inclination, gz_ddot = both
+        s, s_dot, _, _, gimbal_z, inclination, _ = knots
+        _, _, s_ddot, force, _, _, gz_ddot = both
         ns = len(self.arms)
         labels = [n for arm in self.arms for n in arm.joint_names]
         wires = list(robot.gimbal_frames)

@@ -1,0 +1,218 @@
+"""Simulation speed: real-time factor (simulated s / wall s) of 10 s manoeuvres.
+
+Cases (dual-arm robot, both arms starting at ``START_ARM`` and driven by smooth
+cosine torques of 1–3 N·m at 1–2 Hz, RK4 at dt = 1 ms, recording every 10th step so the
+recording is not what is timed):
+
+- ``ground/fixed-base``: ground rig, fixed-base model (the rig holds the base), wires
+  and suspension arms following the gimbals (the DSP's measured references).
+- ``ground/free-floating``: ground rig, free-flyer model (base emulated numerically).
+- ``space/free-floating``: 0 g, free-floating, from a non-zero initial velocity, with
+  the drift of the centroidal momentum at the end (relative and absolute).
+
+Target (issue): >= 100x real time at a momentum drift <= 1e-8 (relative).
+
+``python -m benchmarks.simulation [--duration S] [--json] [--profile]``; ``--profile``
+runs one ground simulation under cProfile and prints the top functions by
+cumulative time instead of benchmarking.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import pstats
+import sys
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from benchmarks._common import machine, peak_rss_mib
+from dynamics.params import RigParams
+from dynamics.robot import RobotModel, fixed_base_robot, space_robot
+from dynamics.simulate import simulate_ground, simulate_space
+from dynamics.testbed import suspension_for
+
+START_ARM = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]
+"""Start joint angles of each arm, rad (as the dual-arm-reach scenario)."""
+AMPLITUDE_NM = np.array([3.0, 3.0, 2.0, 1.0, 1.0, 1.0])
+"""Torque amplitudes per arm joint (J1..J6), N·m."""
+FREQUENCY_HZ = np.array([1.0, 1.2, 1.4, 1.6, 1.8, 2.0])
+"""Torque frequencies per arm joint, Hz: fast enough that the excursions stay within the
+suspension arms' reach on the rig (0.2–0.45 Hz sines needed the torques cut to 1/8)."""
+DT_S = 1e-3
+RECORD_EVERY = 10
+TARGET_REAL_TIME = 100.0
+TARGET_DRIFT = 1e-8
+BASE_TWIST0 = np.array([0.02, -0.01, 0.01, 0.01, 0.02, -0.015])
+"""Initial base twist of the space case (m/s, rad/s, local frame)."""
+ARM_RATE0_RAD_S = 0.05
+
+
+TorqueFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
+
+def torque_profile(robot: RobotModel, scale: float = 1.0) -> TorqueFn:
+    """tau(t) = A cos(2π f t) on every arm joint (both arms alike): a cosine, so the joint
+    rates it drives have zero mean and the excursions stay bounded."""
+    arms = len(robot.arm_joint_names) // AMPLITUDE_NM.size
+    amplitude = np.tile(AMPLITUDE_NM, arms) * scale
+    omega = 2 * np.pi * np.tile(FREQUENCY_HZ, arms)
+
+    def tau(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return amplitude * np.cos(omega * t)
+    return tau
+
+
+def _start(robot: RobotModel, moving: bool) -> tuple[np.ndarray, np.ndarray]:
+    arms = len(robot.arm_joint_names) // len(START_ARM)
+    q0 = robot.configuration(START_ARM * arms)
+    v0 = np.zeros(robot.model.nv)
+    if moving:
+        if robot.floating:
+            v0[:6] = BASE_TWIST0
+        v0[robot.arm_v_indices] = ARM_RATE0_RAD_S * np.cos(np.arange(len(robot.arm_joint_names)))
+    return q0, v0
+
+
+def _timed(call: Callable[[], Any]) -> tuple[Any, float, float]:
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = call()
+    return result, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _ground_call(robot: RobotModel, duration: float, scale: float) -> Callable[[], Any]:
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    q0, v0 = _start(robot, moving=False)
+    return lambda: simulate_ground(robot, rig, arms, torque_profile(robot, scale), (0.0, duration), q0, v0,
+                                   dt=DT_S, record_every=RECORD_EVERY)
+
+
+def bench_ground(name: str, robot: RobotModel, duration: float) -> dict[str, Any]:
+    """One ground-rig run; halves the torque amplitudes while the suspension arms cannot follow."""
+    scale = 1.0
+    while True:
+        try:
+            result, wall, cpu = _timed(_ground_call(robot, duration, scale))
+        except ValueError as error:   # initial state out of the suspension's reach
+            return {"case": name, "error": str(error)}
+        if result.success or "suspension" not in result.message or scale < 0.1:
+            break
+        scale /= 2
+    return {"case": name, "status": result.status, "message": result.message,
+            "torque_amplitude_scale": scale, "sim_s": duration, "steps": result.n_steps,
+            "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
+            "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
+            "events": [f"{e.kind}:{e.name}@{e.time_s:.2f}s x{e.count}" for e in result.events],
+            "momentum_drift_rel": None, "momentum_drift_abs": None}
+
+
+def bench_space(duration: float, repeat: int) -> dict[str, Any]:
+    """Free-floating in 0 g from a non-zero initial velocity; best of ``repeat`` runs."""
+    robot = space_robot()
+    q0, v0 = _start(robot, moving=True)
+    tau = torque_profile(robot)
+    runs = [_timed(lambda: simulate_space(robot, tau, (0.0, duration), q0, v0, dt=DT_S,
+                                          record_every=RECORD_EVERY)) for _ in range(repeat)]
+    result, wall, cpu = min(runs, key=lambda r: r[1])
+    h = result.momentum
+    drift = np.abs(h[-1] - h[0])
+    absolute = float(np.linalg.norm(h[-1] - h[0]))
+    return {"case": "space/free-floating", "status": result.status, "message": result.message,
+            "torque_amplitude_scale": 1.0, "sim_s": duration, "steps": result.n_steps,
+            "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
+            "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
+            "repeats": repeat, "events": [],
+            "momentum0_norm": float(np.linalg.norm(h[0])),
+            "momentum_drift_abs": absolute,
+            "momentum_drift_rel": absolute / float(np.linalg.norm(h[0])),
+            "momentum_drift_linear_N_s": float(np.linalg.norm(drift[:3])),
+            "momentum_drift_angular_N_m_s": float(np.linalg.norm(drift[3:])),
+            "momentum_drift_max_over_run_abs": float(np.max(np.linalg.norm(h - h[0], axis=1)))}
+
+
+def run(duration: float = 10.0, repeat: int = 3) -> dict[str, Any]:
+    """All simulation cases and the verdict on the issue's target."""
+    rows = [bench_ground("ground/fixed-base", fixed_base_robot(), duration),
+            bench_ground("ground/free-floating", space_robot(), duration),
+            bench_space(duration, repeat)]
+    speeds = [r["real_time_factor"] for r in rows if "real_time_factor" in r]
+    space = rows[-1]
+    drift_ok = space.get("momentum_drift_rel") is not None and space["momentum_drift_rel"] <= TARGET_DRIFT
+    speed_ok = len(speeds) == len(rows) and min(speeds) >= TARGET_REAL_TIME
+    verdict = {
+        "target": f">= {TARGET_REAL_TIME:g}x real time at momentum drift <= {TARGET_DRIFT:g}",
+        "slowest_real_time_factor": min(speeds) if speeds else None,
+        "speed_met": speed_ok, "drift_met": drift_ok, "met": speed_ok and drift_ok,
+        "per_case_speed_met": {r["case"]: r.get("real_time_factor", 0.0) >= TARGET_REAL_TIME for r in rows}}
+    return {"benchmark": "simulation", "machine": machine(), "rows": rows, "target": verdict,
+            "peak_rss_mib": peak_rss_mib()}
+
+
+def table(result: dict[str, Any]) -> str:
+    """The rows as a text table with the verdict."""
+    head = f"{'case':<22} {'sim s':>6} {'wall s':>8} {'cpu s':>8} {'RTF':>8} {'RTF cpu':>8} {'us/step':>9} " \
+           f"{'drift rel':>10} {'drift abs':>10}  status"
+    lines = [head, "-" * len(head)]
+    for r in result["rows"]:
+        if "error" in r:
+            lines.append(f"{r['case']:<22} ERROR {r['error']}")
+            continue
+        rel = "-" if r["momentum_drift_rel"] is None else f"{r['momentum_drift_rel']:.2e}"
+        ab = "-" if r["momentum_drift_abs"] is None else f"{r['momentum_drift_abs']:.2e}"
+        status = "ok" if r["status"] == 0 else r["message"]
+        if r.get("torque_amplitude_scale", 1.0) != 1.0:
+            status += f" (torques x{r['torque_amplitude_scale']:g})"
+        if r.get("events"):
+            status += f"; {len(r['events'])} rig event(s)"
+        lines.append(f"{r['case']:<22} {r['sim_s']:>6.1f} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
+                     f"{r['real_time_factor']:>7.2f}x {r['real_time_factor_cpu']:>7.2f}x "
+                     f"{r['us_per_step']:>9.0f} "
+                     f"{rel:>10} {ab:>10}  {status}")
+    v = result["target"]
+    lines.append(f"target {v['target']}: {'MET' if v['met'] else 'NOT MET'} "
+                 f"(slowest {v['slowest_real_time_factor']:.2f}x; "
+                 f"speed {'met' if v['speed_met'] else 'not met'}, "
+                 f"drift {'met' if v['drift_met'] else 'not met'})")
+    return "\n".join(lines)
+
+
+def profile(duration: float = 2.0, top: int = 10, floating: bool = False) -> str:
+    """cProfile of one ground run: the ``top`` functions by cumulative time."""
+    robot = space_robot() if floating else fixed_base_robot()
+    call = _ground_call(robot, duration, 1.0)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    call()
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("cumulative").print_stats(top)
+    stream = io.StringIO()
+    pstats.Stats(profiler, stream=stream).sort_stats("tottime").print_stats(top)
+    return out.getvalue() + "\n--- by internal time ---\n" + stream.getvalue()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.simulation",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=10.0,
+                        help="simulated seconds per case (default 10)")
+    parser.add_argument("--repeat", type=int, default=3, help="space runs, best taken (default 3)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON line")
+    parser.add_argument("--profile", action="store_true", help="cProfile one ground run instead")
+    parser.add_argument("--floating", action="store_true", help="with --profile: the free-flyer model")
+    args = parser.parse_args(argv)
+    if args.profile:
+        print(profile(args.duration, floating=args.floating))
+        return 0
+    result = run(args.duration, args.repeat)
+    print(json.dumps(result) if args.json else table(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
