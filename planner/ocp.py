@@ -47,6 +47,11 @@ MIN_TIME_REGULARIZATION = 1e-3
 """Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
 small enough that T decides, large enough to keep the optimum unique."""
 
+WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                      "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
+                      "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_strategy": "monotone"}
+"""IPOPT's warm-start mode for a re-solve from a previous primal-dual solution."""
+
 TORQUE_ENVELOPE = 0.98
 """Fraction of the torque bound imposed at the knots, keeping 2 % for the variation
 of the inverse dynamics between knots (checked on the 1 ms grid by verification)."""
@@ -69,10 +74,14 @@ class OCPSettings:
     weight_base_attitude: float = 10.0
     weight_smoothness: float = 0.01
     max_iterations: int = 500
-    """IPOPT iteration cap; IPOPT runs with a limited-memory (L-BFGS) Hessian by
-    default: measured on the dual-arm reach (N = 40), exact Hessians cost 5.6 s an
-    iteration (95 s in all) against 0.13 s (3.4 s, 26 iterations) with compiled kernels."""
-    hessian_approximation: str = "limited-memory"
+    """IPOPT iteration cap.  hessian_approximation: "auto" (Gauss-Newton for a fixed
+    base, L-BFGS for a free-floating one), "gauss-newton", "limited-memory" or "exact".  Measured on a 2-core machine: the exact Hessian
+    of the dual-arm reach (N = 40) cost 5.6 s an iteration (95 s in all); L-BFGS on
+    compiled kernels 45 iterations, 4.6 s; Gauss-Newton 36 iterations, 3.8 s, and
+    on the single-arm reach 9 iterations, 0.08 s against L-BFGS's 25, 0.28 s; but
+    Gauss-Newton, blind to the curvature of the base's SE(3) integration, needed
+    400+ iterations for a 1 cm shift of the dual-arm target, hence "auto"."""
+    hessian_approximation: str = "auto"
     compile_kernels: bool = True
 
 
@@ -227,12 +236,17 @@ class OCP:
         equalities.append(Q[:, 0] - self.start_q)
         equalities.append(V[:, 0])
         equalities.append(V[:, -1])
-        for index, value in self.goal.joints.items():
-            equalities.append(Q[int(arm_q[index]), -1] - value)
+        self._goal_keys = (tuple(self.goal.joints), tuple(self.goal.positions))
+        n_targets = len(self.goal.joints) + 3 * len(self.goal.positions)
+        targets = ca.MX.sym("targets", n_targets)
+        self.parameters = self._target_vector(self.goal)
+        for i, index in enumerate(self.goal.joints):
+            equalities.append(Q[int(arm_q[index]), -1] - targets[i])
         for knot, arm_values in self.goal.waypoints:
             equalities.append(Q[arm_q.tolist(), knot] - arm_values)
-        for frame, target in self.goal.positions.items():
-            equalities.append(self.kernels.sym.frame_position(frame)(Q[:, -1]) - target)
+        for i, frame in enumerate(self.goal.positions):
+            offset = len(self.goal.joints) + 3 * i
+            equalities.append(self.kernels.sym.frame_position(frame)(Q[:, -1]) - targets[offset:offset + 3])
 
         names = list(robot.arm_joint_names)
         limit = model.effortLimit[robot.arm_v_indices] * s.torque_scale - s.gravity_margin_Nm
@@ -248,13 +262,15 @@ class OCP:
                                        model.upperPositionLimit[arm_q], names, as_variable_bounds=True))
         constraints += self._rig_constraints(Q, V, A)
 
-        effort = ca.sumsqr((tau0 + tau1) / 2 / limit[:, None]) * h
-        smooth = ca.sumsqr(A) * h
-        objective = s.weight_effort * effort + s.weight_smoothness * smooth
+        residuals = [np.sqrt(s.weight_effort) * ca.vec((tau0 + tau1) / 2 / limit[:, None]),
+                     np.sqrt(s.weight_smoothness) * ca.vec(A)]
         if robot.floating:
-            objective += s.weight_base_attitude * 4 * ca.sumsqr(Q[3:6, :]) * h
+            residuals.append(np.sqrt(4 * s.weight_base_attitude) * ca.vec(Q[3:6, :]))
+        residual = ca.vertcat(*residuals) * ca.sqrt(h)
+        objective = ca.sumsqr(residual)
         if s.duration_s is None:
             objective = MIN_TIME_REGULARIZATION * objective + T
+        self._residual = residual
         self._constraints = constraints
         general = [c for c in constraints if not c.as_variable_bounds]
         g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in general])
@@ -271,14 +287,35 @@ class OCP:
         self.lbx[v_rows], self.ubx[v_rows] = np.tile(-speed, N + 1), np.tile(speed, N + 1)
         if s.duration_s is None:
             self.lbx[-1], self.ubx[-1] = 0.2, 120.0
-        self.nlp = {"x": x, "f": objective, "g": g}
+        self.nlp = {"x": x, "f": objective, "g": g, "p": targets}
         self._report_fn = ca.Function("report", [x], [c.expr for c in constraints])
         self.x0 = self._initial_guess(guess_goal_q)
         self.n_variables, self.n_constraints = x.numel(), g.numel()
-        self.solver = ca.nlpsol("ocp", "ipopt", self.nlp, {
-            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
-            "ipopt.mu_strategy": "adaptive", "ipopt.hessian_approximation": s.hessian_approximation})
+        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                   "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+                   **self._hessian_options(x, targets, g)}
+        self.solver = ca.nlpsol("ocp", "ipopt", self.nlp, {**options, "ipopt.mu_strategy": "adaptive"})
+        self.warm_solver = ca.nlpsol("ocp_warm", "ipopt", self.nlp, {**options, **WARM_START_OPTIONS})
+
+    def _hessian_options(self, x: ca.MX, targets: ca.MX, g: ca.MX) -> dict[str, object]:
+        """IPOPT's Hessian: Gauss-Newton (2 JᵀJ of the least-squares objective, the
+        constraints' curvature left out), L-BFGS, or CasADi's exact Hessian."""
+        choice = self.settings.hessian_approximation
+        if choice == "auto":
+            choice = "limited-memory" if self.robot.floating else "gauss-newton"
+        if choice == "limited-memory":
+            return {"ipopt.hessian_approximation": "limited-memory"}
+        if choice == "exact":
+            return {}
+        if choice != "gauss-newton":
+            raise ValueError(f"OCPSettings.hessian_approximation = {choice!r}: allowed 'auto', "
+                             f"'gauss-newton', 'limited-memory', 'exact'")
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+        jac = ca.jacobian(self._residual, x)
+        scale = MIN_TIME_REGULARIZATION if self.settings.duration_s is None else 1.0
+        hessian = ca.triu(2 * scale * lam_f * ca.mtimes(jac.T, jac))
+        return {"hess_lag": ca.Function("nlp_hess_l", [x, targets, lam_f, lam_g], [hessian],
+                                        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])}
 
     def _rig_constraints(self, Q: ca.MX, V: ca.MX, A: ca.MX) -> list[_Constraint]:
         rig, robot = self.rig, self.robot
@@ -335,18 +372,34 @@ class OCP:
 
     # --- solving ----------------------------------------------------------------
 
-    def solve(self, warm_start: Plan | None = None) -> Plan:
-        """Solve from the minimum-jerk guess, or from ``warm_start``'s decision and multipliers."""
-        args = dict(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+    def _target_vector(self, goal: Goal) -> np.ndarray:
+        values = [np.array([goal.joints[i] for i in goal.joints], dtype=float)]
+        values += [np.asarray(goal.positions[f], dtype=float) for f in goal.positions]
+        return np.concatenate(values) if values else np.zeros(0)
+
+    def solve(self, warm_start: Plan | None = None, goal: Goal | None = None) -> Plan:
+        """Solve from the minimum-jerk guess, or from ``warm_start``'s decision and
+        multipliers (IPOPT's warm-start mode).  ``goal`` replaces the targets' values
+        (same joints and frames as at build time) without rebuilding."""
+        if goal is not None:
+            if (tuple(goal.joints), tuple(goal.positions)) != self._goal_keys:
+                raise ValueError(f"goal targets {tuple(goal.joints)}, {tuple(goal.positions)}: this OCP was "
+                                 f"built for {self._goal_keys}")
+            self.parameters = self._target_vector(goal)
+        args = dict(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.parameters)
+        solver = self.solver
         if warm_start is not None and warm_start.decision.size == self.x0.size:
             args["x0"] = warm_start.decision
+            if warm_start.multipliers is not None:
+                args["lam_x0"], args["lam_g0"] = warm_start.multipliers
+                solver = self.warm_solver
         started = time.perf_counter()
         try:
-            result = self.solver(**args)
+            result = solver(**args)
         except RuntimeError as error:
             return self._failed(f"IPOPT raised: {error}", time.perf_counter() - started)
         elapsed = time.perf_counter() - started
-        stats = self.solver.stats()
+        stats = solver.stats()
         x = self._round_duration(np.asarray(result["x"]).ravel())
         limits = self.limit_reports(x)
         return_status = str(stats.get("return_status", "unknown"))
@@ -359,9 +412,10 @@ class OCP:
             binding = ", ".join(f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})"
                                 for l in violated) or f"end conditions (error {equality_error:.3g})"
             message = f"IPOPT: {return_status}; limits not met: {binding}"
+        multipliers = (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
         return self._plan(x, status, message, limits,
                           SolverStats("ipopt", int(stats.get("iter_count", 0)), elapsed, self.build_time_s,
-                                      return_status))
+                                      return_status), multipliers)
 
     def _round_duration(self, x: np.ndarray) -> np.ndarray:
         """Minimum time: stretch the solution to the next multiple of the rig's sampling
@@ -411,14 +465,14 @@ class OCP:
         return tuple(reports)
 
     def _plan(self, x: np.ndarray, status: PlanStatus, message: str, limits: tuple[LimitReport, ...],
-              solver: SolverStats) -> Plan:
+              solver: SolverStats, multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> Plan:
         Q, V_arm, A, duration = self.unpack(x)
         N = self.settings.knots
         t = np.linspace(0.0, duration, N + 1)
         v_full = np.array(self.kernels.inverse_dynamics.map(N + 1)(
             Q.T, V_arm.T, np.hstack([A.T, A[-1:].T]))[1]).T
         return Plan(status=status, message=message, t_knots=t, q_knots=Q, v_knots=v_full, a_arm=A,
-                    limits=limits, solver=solver, decision=x)
+                    limits=limits, solver=solver, decision=x, multipliers=multipliers)
 
 
 def _bounds(c: _Constraint, bound: np.ndarray) -> np.ndarray:

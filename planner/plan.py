@@ -105,6 +105,7 @@ class Plan:
     - limits: the worst value of every named constraint at the knots.
     - solver: statistics of the solve.
     - decision: the raw decision vector (for warm starts).
+    - multipliers: IPOPT's bound and constraint multipliers (lam_x, lam_g), for warm starts.
     """
 
     status: PlanStatus
@@ -116,6 +117,7 @@ class Plan:
     limits: tuple[LimitReport, ...]
     solver: SolverStats
     decision: np.ndarray = field(repr=False)
+    multipliers: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     @property
     def duration_s(self) -> float:
