@@ -1,6 +1,6 @@
 """Run every benchmark, print a table each, write the results as JSON (``make bench``).
 
-``python -m benchmarks [--out runs/bench.json] [--only simulation|planning] [--quick]``
+``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|retiming] [--quick]``
 
 ``--quick``: 2 s simulations and no empty-cache build (a smoke run, not for reporting).
 """
@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks import planning, simulation
+from benchmarks import planning, retiming, simulation
 from benchmarks._common import machine
 
-BENCHMARKS = ("simulation", "planning")
+BENCHMARKS = ("simulation", "planning", "retiming")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,9 +42,12 @@ def main(argv: list[str] | None = None) -> int:
             if name == "simulation":
                 result = simulation.run(duration=2.0 if args.quick else 10.0, repeat=1 if args.quick else 3)
                 text = simulation.table(result)
-            else:
+            elif name == "planning":
                 result = planning.run(fresh=None if args.quick else planning.TARGET_SCENARIO)
                 text = planning.table(result)
+            else:
+                result = retiming.run()
+                text = json.dumps(result, indent=2, default=str)
         except Exception as error:   # one broken benchmark must not hide the others
             result, text, failed = {"error": f"{type(error).__name__}: {error}"}, f"ERROR {error}", True
         result["elapsed_s"] = time.perf_counter() - started

@@ -10,7 +10,18 @@ recording is not what is timed):
 - ``space/free-floating``: 0 g, free-floating, from a non-zero initial velocity, with
   the drift of the centroidal momentum at the end (relative and absolute).
 
-Target (issue): >= 100x real time at a momentum drift <= 1e-8 (relative).
+Each case runs on both simulator backends in the same process: ``numeric`` (Python RK4
+over Pinocchio, the baseline) and ``compiled`` (CasADi-generated C, one call per 10 ms
+chunk).  The torques are given as a ``TorqueSeries`` sampled on the step grid (the cosine at
+every step start, as the callable gives): the compiled backend chunks only series input.
+``kernel_build_s`` is the time to build (and compile, or load from the disk cache) the
+compiled kernels before the timed run; set ``SPACEBED_CACHE`` to an empty folder for a cold
+compile.  dt stays 1 ms: a larger step also coarsens the zero-order hold of the torque input
+(the tool-roll angle after 10 s moved from 2.3 to 11.6 rad at 5 ms), so it would not be the
+same simulation.
+
+Target (issue): >= 100x real time at a momentum drift <= 1e-8 (relative), judged on the
+compiled rows.
 
 ``python -m benchmarks.simulation [--duration S] [--json] [--profile]``; ``--profile``
 runs one ground simulation under cProfile and prints the top functions by
@@ -33,7 +44,8 @@ import numpy as np
 from benchmarks._common import machine, peak_rss_mib
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel, fixed_base_robot, space_robot
-from dynamics.simulate import simulate_ground, simulate_space
+from dynamics.compiled_rhs import ground_kernels, space_kernels
+from dynamics.simulate import TorqueSeries, simulate_ground, simulate_space
 from dynamics.testbed import suspension_for
 
 START_ARM = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]
@@ -84,45 +96,66 @@ def _timed(call: Callable[[], Any]) -> tuple[Any, float, float]:
     return result, time.perf_counter() - wall, time.process_time() - cpu
 
 
-def _ground_call(robot: RobotModel, duration: float, scale: float) -> Callable[[], Any]:
+def torque_series(robot: RobotModel, duration: float, scale: float = 1.0) -> TorqueSeries:
+    """:func:`torque_profile` sampled at every step start (DT_S), held over the step."""
+    t = np.arange(0.0, duration + DT_S / 2, DT_S)
+    tau = torque_profile(robot, scale)
+    return TorqueSeries(t, np.array([tau(s, np.zeros(0), np.zeros(0)) for s in t]))
+
+
+def _ground_call(robot: RobotModel, duration: float, scale: float, backend: str = "compiled") -> Callable[[], Any]:
     rig = RigParams()
     arms = suspension_for(robot, rig)
     q0, v0 = _start(robot, moving=False)
-    return lambda: simulate_ground(robot, rig, arms, torque_profile(robot, scale), (0.0, duration), q0, v0,
-                                   dt=DT_S, record_every=RECORD_EVERY)
+    tau = torque_series(robot, duration, scale)
+    return lambda: simulate_ground(robot, rig, arms, tau, (0.0, duration), q0, v0,
+                                   dt=DT_S, record_every=RECORD_EVERY, backend=backend)
 
 
-def bench_ground(name: str, robot: RobotModel, duration: float) -> dict[str, Any]:
+def _kernel_build_s(build: Callable[[], Any], backend: str) -> float | None:
+    if backend != "compiled":
+        return None
+    start = time.perf_counter()
+    build()
+    return time.perf_counter() - start
+
+
+def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "compiled") -> dict[str, Any]:
     """One ground-rig run; halves the torque amplitudes while the suspension arms cannot follow."""
+    rig = RigParams()
+    build_s = _kernel_build_s(lambda: ground_kernels(robot, rig, suspension_for(robot, rig), False,
+                                                     int(round(rig.sample_period_s / DT_S))), backend)
     scale = 1.0
     while True:
         try:
-            result, wall, cpu = _timed(_ground_call(robot, duration, scale))
+            result, wall, cpu = _timed(_ground_call(robot, duration, scale, backend))
         except ValueError as error:   # initial state out of the suspension's reach
             return {"case": name, "error": str(error)}
         if result.success or "suspension" not in result.message or scale < 0.1:
             break
         scale /= 2
-    return {"case": name, "status": result.status, "message": result.message,
-            "torque_amplitude_scale": scale, "sim_s": duration, "steps": result.n_steps,
+    return {"case": f"{name} [{backend}]", "backend": backend, "kernel_build_s": build_s,
+            "status": result.status, "message": result.message, "torque_amplitude_scale": scale, "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
             "events": [f"{e.kind}:{e.name}@{e.time_s:.2f}s x{e.count}" for e in result.events],
             "momentum_drift_rel": None, "momentum_drift_abs": None}
 
 
-def bench_space(duration: float, repeat: int) -> dict[str, Any]:
+def bench_space(duration: float, repeat: int, backend: str = "compiled") -> dict[str, Any]:
     """Free-floating in 0 g from a non-zero initial velocity; best of ``repeat`` runs."""
     robot = space_robot()
+    build_s = _kernel_build_s(lambda: space_kernels(robot), backend)
     q0, v0 = _start(robot, moving=True)
-    tau = torque_profile(robot)
+    tau = torque_series(robot, duration)
     runs = [_timed(lambda: simulate_space(robot, tau, (0.0, duration), q0, v0, dt=DT_S,
-                                          record_every=RECORD_EVERY)) for _ in range(repeat)]
+                                          record_every=RECORD_EVERY, backend=backend)) for _ in range(repeat)]
     result, wall, cpu = min(runs, key=lambda r: r[1])
     h = result.momentum
     drift = np.abs(h[-1] - h[0])
     absolute = float(np.linalg.norm(h[-1] - h[0]))
-    return {"case": "space/free-floating", "status": result.status, "message": result.message,
+    return {"case": f"space/free-floating [{backend}]", "backend": backend, "kernel_build_s": build_s,
+            "status": result.status, "message": result.message,
             "torque_amplitude_scale": 1.0, "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
@@ -137,30 +170,38 @@ def bench_space(duration: float, repeat: int) -> dict[str, Any]:
 
 def run(duration: float = 10.0, repeat: int = 3) -> dict[str, Any]:
     """All simulation cases and the verdict on the issue's target."""
-    rows = [bench_ground("ground/fixed-base", fixed_base_robot(), duration),
-            bench_ground("ground/free-floating", space_robot(), duration),
-            bench_space(duration, repeat)]
-    speeds = [r["real_time_factor"] for r in rows if "real_time_factor" in r]
-    space = rows[-1]
+    rows = []
+    for backend in ("numeric", "compiled"):
+        rows += [bench_ground("ground/fixed-base", fixed_base_robot(), duration, backend),
+                 bench_ground("ground/free-floating", space_robot(), duration, backend),
+                 bench_space(duration, repeat, backend)]
+    numeric = [r for r in rows if r.get("backend") == "numeric"]
+    rows_judged = [r for r in rows if r.get("backend") == "compiled"]
+    for row in rows_judged:
+        base = next((b for b in numeric if b["case"].split(" ")[0] == row["case"].split(" ")[0]), None)
+        if base is not None and "wall_s" in base and "wall_s" in row:
+            row["speedup_vs_numeric"] = base["wall_s"] / row["wall_s"]
+    speeds = [r["real_time_factor"] for r in rows_judged if "real_time_factor" in r]
+    space = rows_judged[-1]
     drift_ok = space.get("momentum_drift_rel") is not None and space["momentum_drift_rel"] <= TARGET_DRIFT
-    speed_ok = len(speeds) == len(rows) and min(speeds) >= TARGET_REAL_TIME
+    speed_ok = len(speeds) == len(rows_judged) and min(speeds) >= TARGET_REAL_TIME
     verdict = {
         "target": f">= {TARGET_REAL_TIME:g}x real time at momentum drift <= {TARGET_DRIFT:g}",
         "slowest_real_time_factor": min(speeds) if speeds else None,
         "speed_met": speed_ok, "drift_met": drift_ok, "met": speed_ok and drift_ok,
-        "per_case_speed_met": {r["case"]: r.get("real_time_factor", 0.0) >= TARGET_REAL_TIME for r in rows}}
+        "per_case_speed_met": {r["case"]: r.get("real_time_factor", 0.0) >= TARGET_REAL_TIME for r in rows_judged}}
     return {"benchmark": "simulation", "machine": machine(), "rows": rows, "target": verdict,
             "peak_rss_mib": peak_rss_mib()}
 
 
 def table(result: dict[str, Any]) -> str:
     """The rows as a text table with the verdict."""
-    head = f"{'case':<22} {'sim s':>6} {'wall s':>8} {'cpu s':>8} {'RTF':>8} {'RTF cpu':>8} {'us/step':>9} " \
+    head = f"{'case':<33} {'sim s':>6} {'wall s':>8} {'cpu s':>8} {'RTF':>8} {'RTF cpu':>8} {'us/step':>9} " \
            f"{'drift rel':>10} {'drift abs':>10}  status"
     lines = [head, "-" * len(head)]
     for r in result["rows"]:
         if "error" in r:
-            lines.append(f"{r['case']:<22} ERROR {r['error']}")
+            lines.append(f"{r['case']:<33} ERROR {r['error']}")
             continue
         rel = "-" if r["momentum_drift_rel"] is None else f"{r['momentum_drift_rel']:.2e}"
         ab = "-" if r["momentum_drift_abs"] is None else f"{r['momentum_drift_abs']:.2e}"
@@ -169,7 +210,11 @@ def table(result: dict[str, Any]) -> str:
             status += f" (torques x{r['torque_amplitude_scale']:g})"
         if r.get("events"):
             status += f"; {len(r['events'])} rig event(s)"
-        lines.append(f"{r['case']:<22} {r['sim_s']:>6.1f} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
+        if r.get("speedup_vs_numeric"):
+            status += f"; {r['speedup_vs_numeric']:.0f}x numeric"
+        if r.get("kernel_build_s") is not None:
+            status += f"; kernels {r['kernel_build_s']:.2f} s"
+        lines.append(f"{r['case']:<33} {r['sim_s']:>6.1f} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
                      f"{r['real_time_factor']:>7.2f}x {r['real_time_factor_cpu']:>7.2f}x "
                      f"{r['us_per_step']:>9.0f} "
                      f"{rel:>10} {ab:>10}  {status}")
@@ -181,10 +226,11 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def profile(duration: float = 2.0, top: int = 10, floating: bool = False) -> str:
-    """cProfile of one ground run: the ``top`` functions by cumulative time."""
+def profile(duration: float = 2.0, top: int = 10, floating: bool = False, backend: str = "compiled") -> str:
+    """cProfile of one ground run (after a first, unprofiled one that builds the kernels)."""
     robot = space_robot() if floating else fixed_base_robot()
-    call = _ground_call(robot, duration, 1.0)
+    call = _ground_call(robot, duration, 1.0, backend)
+    call()
     profiler = cProfile.Profile()
     profiler.enable()
     call()

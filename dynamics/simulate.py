@@ -12,7 +12,22 @@ step, so the scheme keeps its fourth order.  The step ``dt`` (default 1 ms)
 divides the rig's 10 ms sampling period: torque samples, suspension references
 and the rig's digital controllers change only at step boundaries, where RK4 needs
 no smoothness.  Local error is O(dt⁵); at 1 ms the momentum of a free-floating
-manoeuvre is conserved to about 1e-12 relative (tests/test_simulate.py).
+manoeuvre is conserved to about 1e-12 relative (tests/test_simulate.py); the
+error of the momentum grows as dt⁴ (about 1e-10 at 5 ms).
+
+Backends (argument ``backend``):
+
+- ``"compiled"`` (default): the same RK4 scheme on the same right-hand side,
+  rebuilt with the CasADi twin of the models (:mod:`dynamics.compiled_rhs`) and
+  compiled to C with gcc (cached by hash; the first run of a new model compiles for
+  a few seconds).  With a :class:`TorqueSeries` one compiled call integrates a whole
+  chunk of steps (one 10 ms rig sample on the ground, 10 steps in space); a torque
+  callable ``tau(t, q, v)`` is still called at every step with the current state,
+  one compiled step per call.  It equals the numeric backend to round-off (about
+  1e-12; tests/test_simulate.py checks 1e-9).  Without gcc it warns and runs
+  ``"numeric"``.
+- ``"numeric"``: a Python RK4 loop over Pinocchio (``aba``, frame Jacobians), the
+  reference implementation.
 
 Ground rig (:func:`simulate_ground`): the arms in 1 g, wires pulling the gimbals
 towards the suspension points produced by the suspension arms' servos, tensions
@@ -25,15 +40,20 @@ motion, as the paper's rig does numerically.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
+
+import warnings
 
 import numpy as np
 import pinocchio as pin
 
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
-from dynamics.suspension import SuspensionArm
+from dynamics.suspension import LIMIT_TOLERANCE, SuspensionArm
 from dynamics.wires import constant_tensions, tension_loop_derivative, wire_geometry
+
+if TYPE_CHECKING:
+    from dynamics.compiled_rhs import GroundKernels, KernelCall
 
 TorqueCallable = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -216,6 +236,36 @@ def _torque_function(robot: RobotModel, tau: TorqueCallable | TorqueSeries) -> T
     return checked
 
 
+BACKENDS = ("compiled", "numeric")
+"""Allowed values of the ``backend`` argument of the simulators."""
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend = {backend!r}: allowed {', '.join(repr(b) for b in BACKENDS)}")
+
+
+def _series_on_grid(series: TorqueSeries, grid: np.ndarray, padding: int) -> np.ndarray:
+    """``series(t)`` at every grid time, shape (K + padding, n), the last row repeated as padding."""
+    if series.interpolation == "linear":
+        values = np.column_stack([np.interp(grid, series.t, column) for column in series.tau.T])
+    else:
+        index = np.searchsorted(series.t, grid + 1e-12, side="right") - 1
+        values = series.tau[np.clip(index, 0, series.t.size - 1)]
+    return np.vstack([values, np.repeat(values[-1:], padding, axis=0)])
+
+
+def _compiled_or_none(build: Callable[[], object]) -> object | None:
+    """The compiled kernels, or None (with a warning) where they cannot be built."""
+    from dynamics.symbolic import UnsupportedJointError
+    try:
+        return build()
+    except (RuntimeError, UnsupportedJointError, OSError) as error:
+        warnings.warn(f"compiled simulation backend unavailable, running backend='numeric': {error}",
+                      RuntimeWarning, stacklevel=3)
+        return None
+
+
 class _Dynamics:
     """Per-simulation workspace: a Pinocchio Data for 0 g and for 1 g."""
 
@@ -269,18 +319,30 @@ def _normalise_base(robot: RobotModel, x: np.ndarray) -> None:
 
 
 def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span: Sequence[float],
-                   q0: np.ndarray, v0: np.ndarray, dt: float = 1e-3, record_every: int = 1) -> SimulationResult:
+                   q0: np.ndarray, v0: np.ndarray, dt: float = 1e-3, record_every: int = 1,
+                   backend: str = "compiled") -> SimulationResult:
     """Simulate the robot in 0 g: free-floating for a free-flyer model, else fixed base.
 
     ``tau``: arm-joint torques in N·m; ``t_span`` (t_start, t_end) in s; ``q0``
-    (nq,), ``v0`` (nv,) in Pinocchio's layout; ``dt`` step in s.
+    (nq,), ``v0`` (nv,) in Pinocchio's layout; ``dt`` step in s; ``backend``
+    ``"compiled"`` or ``"numeric"`` (module docstring).
     """
+    _check_backend(backend)
     q0, v0 = _check_state(robot, q0, v0)
     grid = _time_grid(t_span, dt)
     torque = _torque_function(robot, tau)
     dyn = _Dynamics(robot, 0.0)
     nq = robot.model.nq
     recorder = _Recorder(dyn, record_every)
+    if backend == "compiled":
+        from dynamics.compiled_rhs import SpaceKernels, space_kernels
+        kernels = _compiled_or_none(lambda: space_kernels(robot))
+        if isinstance(kernels, SpaceKernels):
+            series = _series_on_grid(tau, grid, kernels.steps) if isinstance(tau, TorqueSeries) else None
+            runner = (kernels.chunk if series is not None else kernels.step).workspace()
+            status, message = _compiled_loop(runner, grid, np.concatenate([q0, v0]), dt, torque, series, nq,
+                                             robot.model.nv, recorder, sample_steps=0, on_sample=None, extra=None)
+            return recorder.result(status, message, robot)
 
     def rate(t: float, x: np.ndarray) -> np.ndarray:
         q, v = x[:nq], x[nq:]
@@ -299,6 +361,53 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
             status, message = -1, f"state became non-finite at t = {grid[k + 1]:.4f} s"
             break
     return recorder.result(status, message, robot)
+
+
+def _compiled_loop(runner: "KernelCall", grid: np.ndarray, x: np.ndarray, dt: float, torque: TorqueCallable,
+                   series: np.ndarray | None, nq: int, nv: int, recorder: _Recorder, sample_steps: int,
+                   on_sample: Callable[[int, np.ndarray, np.ndarray], str | None] | None,
+                   extra: Callable[[int, np.ndarray], dict[str, np.ndarray]] | None) -> tuple[int, str]:
+    """The time loop over a compiled kernel; returns (status, message).
+
+    ``runner``: buffers of a chunk kernel (``series``: torques on the grid, padded) or of a
+    one-step kernel (``series`` None: ``torque`` called every step with the state).
+    ``on_sample(k, x, tau)`` runs at every ``sample_steps``-th step before stepping (sets the
+    held inputs) and returns an error message to stop; ``extra(k, x)`` gives the additional
+    recorded series of a recorded step.
+    """
+    n = grid.size - 1
+    steps = runner.inputs[1].shape[0]
+    runner.inputs[2][...] = dt
+    x_in, tau_in = runner.inputs[0], runner.inputs[1]
+    k = 0
+    while True:
+        tau_k = series[k] if series is not None else torque(grid[k], x[:nq], x[nq:nq + nv])
+        if on_sample is not None and k % sample_steps == 0:
+            error = on_sample(k, x, tau_k)
+            if error is not None:
+                return -1, error
+        if series is not None:
+            tau_in[...] = series[k:k + steps]
+        else:
+            tau_in[0] = tau_k
+        x_in[0] = x
+        states = runner.run()[0]
+        finite = np.isfinite(states).all(axis=1)
+        for j in range(steps):
+            step_k = k + j
+            x_j = x if j == 0 else states[j - 1]
+            tau_j = tau_k if j == 0 else series[step_k]
+            if step_k % recorder.every == 0:
+                recorder.record(step_k, grid[step_k], x_j[:nq], x_j[nq:nq + nv], tau_j,
+                                **(extra(step_k, x_j) if extra is not None else {}))
+            else:
+                recorder.steps = step_k
+            if step_k == n:
+                return 0, "reached the end of the time span"
+            if not finite[j]:
+                return -1, f"state became non-finite at t = {grid[step_k + 1]:.4f} s"
+        x = states[steps - 1].copy()
+        k += steps
 
 
 class _Recorder:
@@ -390,7 +499,7 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
                     tau: TorqueCallable | TorqueSeries, t_span: Sequence[float], q0: np.ndarray,
                     v0: np.ndarray, dt: float = 1e-3, tensions_N: np.ndarray | None = None,
                     schedule: SuspensionSchedule | None = None, ideal: bool = False,
-                    record_every: int = 1) -> SimulationResult:
+                    record_every: int = 1, backend: str = "compiled") -> SimulationResult:
     """Simulate the robot on the ground rig in 1 g with the wires.
 
     - ``suspension_arms``: one per arm, in wire order (wire k hangs from arm k // 2,
@@ -404,6 +513,7 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
       the paper's ideal: equals the space simulation for rigid links.
     Other arguments as :func:`simulate_space`.  ``dt`` must divide the sampling period.
     """
+    _check_backend(backend)
     q0, v0 = _check_state(robot, q0, v0)
     grid = _time_grid(t_span, dt)
     torque = _torque_function(robot, tau)
@@ -481,6 +591,16 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
         raise ValueError(f"initial state: the suspension arms cannot follow the gimbals: {error}") from error
     recorder = _Recorder(dyn, record_every)
     reference: tuple[np.ndarray, ...] = ()
+    if backend == "compiled":
+        from dynamics.compiled_rhs import GroundKernels, ground_kernels
+        kernels = _compiled_or_none(lambda: ground_kernels(robot, rig, suspension_arms, ideal, per_sample))
+        if isinstance(kernels, GroundKernels):
+            status, message = _ground_compiled(kernels, tau, torque, grid, x, dt, nominal, schedule, ideal,
+                                               recorder, susp, nq, nv, nw, ns4, per_sample,
+                                               lambda x_now, rate: measured_reference(x_now, rate))
+            result = recorder.result(status, message, robot)
+            events = _rig_events(result, rig, susp, robot.gimbal_frames)
+            return SimulationResult(**{**result.__dict__, "events": events})
     for k, t in enumerate(grid):
         held_tau = torque(t, x[:nq], x[nq:nq + nv])
         if not ideal and k % per_sample == 0:
@@ -492,9 +612,9 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
                 recorder.record(k, t, x[:nq], x[nq:nq + nv], held_tau, **_rig_row(susp, wires(x), x, nq, nv, nw,
                                                                                     ns4, ideal, None))
                 break
-        w = wires(x)
-        recorder.record(k, t, x[:nq], x[nq:nq + nv], held_tau,
-                        **_rig_row(susp, w, x, nq, nv, nw, ns4, ideal, reference[0] if reference else None))
+        row = (_rig_row(susp, wires(x), x, nq, nv, nw, ns4, ideal, reference[0] if reference else None)
+               if k % record_every == 0 else {})
+        recorder.record(k, t, x[:nq], x[nq:nq + nv], held_tau, **row)
         if k == grid.size - 1:
             break
         x = _rk4_step(rate, t, x, dt)
@@ -505,6 +625,64 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
     result = recorder.result(status, message, robot)
     events = _rig_events(result, rig, susp, robot.gimbal_frames)
     return SimulationResult(**{**result.__dict__, "events": events})
+
+
+def _ground_compiled(kernels: "GroundKernels", tau: TorqueCallable | TorqueSeries, torque: TorqueCallable,
+                     grid: np.ndarray, x: np.ndarray, dt: float, nominal: np.ndarray,
+                     schedule: SuspensionSchedule | None, ideal: bool, recorder: _Recorder, susp: _SuspensionRig,
+                     nq: int, nv: int, nw: int, ns4: int, per_sample: int,
+                     numeric_reference: Callable[[np.ndarray, np.ndarray | None], tuple[np.ndarray, ...]]
+                     ) -> tuple[int, str]:
+    """:func:`simulate_ground`'s time loop on the compiled kernels; returns (status, message)."""
+    from dynamics.compiled_rhs import IK_DIFFERENCE_STEP
+    series = _series_on_grid(tau, grid, kernels.steps) if isinstance(tau, TorqueSeries) else None
+    runner = (kernels.chunk if series is not None else kernels.step).workspace()
+    runner.inputs[6][0] = nominal
+    observer = kernels.observe.workspace()
+    observer.inputs[1][0] = nominal
+    lower = np.tile(np.concatenate([arm.params.lower for arm in susp.arms]) - LIMIT_TOLERANCE, 3)
+    upper = np.tile(np.concatenate([arm.params.upper for arm in susp.arms]) + LIMIT_TOLERANCE, 3)
+    reference: list[tuple[np.ndarray, ...]] = []
+
+    def reachable(joints: np.ndarray) -> bool:
+        """Within the IK's checks (a NaN, from a point inside the offset circle, fails both)."""
+        return bool(((joints >= lower) & (joints <= upper)).all())
+
+    def observe(x_now: np.ndarray) -> list[np.ndarray]:
+        observer.inputs[0][0] = x_now
+        return observer.run()
+
+    def row(x_now: np.ndarray, held: np.ndarray | None) -> dict[str, np.ndarray]:
+        ik, _, _, _, points, tension, length, inclination = observe(x_now)
+        ideal_q = ik[0].copy() if reachable(np.tile(ik[0], 3)) else np.full(ns4, np.nan)
+        q_s = ideal_q if ideal else x_now[nq + nv + 2 * nw:nq + nv + 2 * nw + ns4]
+        return dict(suspension_q=q_s, suspension_ref=ideal_q if held is None else held,
+                    following_error=q_s - ideal_q, wire_tension=tension[0], wire_length=length[0],
+                    wire_inclination=inclination[0], suspension_xyz=points)
+
+    def measured(x_now: np.ndarray, previous_rate: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        ik, ik_plus, ik_minus = (value[0].copy() for value in observe(x_now)[:3])
+        if not reachable(np.concatenate([ik, ik_plus, ik_minus])):
+            return numeric_reference(x_now, previous_rate)   # raises the IK's own error
+        rate = (ik_plus - ik_minus) / (2 * IK_DIFFERENCE_STEP)
+        r_ddot = np.zeros(ns4) if previous_rate is None else (rate - previous_rate) / susp.rig.sample_period_s
+        return ik, rate, r_ddot
+
+    def on_sample(k: int, x_now: np.ndarray, tau_k: np.ndarray) -> str | None:
+        try:
+            held = (schedule.sample(grid[k]) if schedule is not None
+                    else measured(x_now, reference[-1][1] if reference else None))
+        except ValueError as error:
+            recorder.record(k, grid[k], x_now[:nq], x_now[nq:nq + nv], tau_k, **row(x_now, None))
+            return f"t = {grid[k]:.3f} s: suspension reference failed: {error}"
+        reference[:] = [held]
+        for index, value in zip((3, 4, 5), held):
+            runner.inputs[index][0] = value
+        return None
+
+    return _compiled_loop(runner, grid, x, dt, torque, series, nq, nv, recorder, per_sample,
+                          None if ideal else on_sample,
+                          lambda k, x_now: row(x_now, reference[-1][0] if reference else None))
 
 
 def _rig_row(susp: _SuspensionRig, w: dict[str, np.ndarray], x: np.ndarray, nq: int, nv: int, nw: int,

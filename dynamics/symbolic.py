@@ -780,13 +780,14 @@ def _default_cache_dir() -> pathlib.Path:
     return pathlib.Path(configured) if configured else pathlib.Path.home() / ".cache" / "spacebed"
 
 
-def _generate_c_source(fun: ca.Function, with_jacobian: bool) -> str:
+def _generate_c_source(fun: ca.Function, derivatives: int) -> str:
     with tempfile.TemporaryDirectory() as scratch:
         file_name = f"{fun.name()}.c"
         generator = ca.CodeGenerator(file_name)
         generator.add(fun)
-        if with_jacobian:
-            generator.add(fun.jacobian())
+        for _ in range(derivatives):
+            fun = fun.jacobian()
+            generator.add(fun)
         generator.generate(scratch + os.sep)
         return (pathlib.Path(scratch) / file_name).read_text()
 
@@ -809,17 +810,19 @@ def _compile_shared_object(source: str, target: pathlib.Path, opt: str) -> None:
 
 
 def compile_function(fun: ca.Function, cache_dir: pathlib.Path | None = None, opt: str = "-O1",
-                     with_jacobian: bool = False) -> ca.Function:
+                     with_jacobian: bool = False, with_hessian: bool = False) -> ca.Function:
     """Generate C for ``fun``, compile it with gcc into a cached .so and load it with ``casadi.external``.
 
     The library is named ``<function name>_<sha256 of the C source and opt>.so`` in
     ``cache_dir`` (default ``$SPACEBED_CACHE`` or ``~/.cache/spacebed``), so an
     identical function reuses the cached library.  Raises ``RuntimeError`` when
     gcc is missing or fails; callers may then fall back to ``fun`` itself.
-    ``with_jacobian`` compiles ``fun.jacobian()`` into the same library, where
-    CasADi finds it for first-order derivatives of the loaded function.
+    ``with_jacobian`` compiles ``fun.jacobian()`` (``jac_NAME``) into the same
+    library, where CasADi finds it for first-order derivatives of the loaded
+    function; ``with_hessian`` adds its Jacobian too (``jac_jac_NAME``), for
+    second-order derivatives.
     """
-    source = _generate_c_source(fun, with_jacobian)
+    source = _generate_c_source(fun, 2 if with_hessian else int(with_jacobian))
     digest = hashlib.sha256(f"{opt}\n{source}".encode()).hexdigest()
     directory = pathlib.Path(cache_dir) if cache_dir is not None else _default_cache_dir()
     target = directory / f"{fun.name()}_{digest}.so"

@@ -101,6 +101,11 @@ def _verify(args: argparse.Namespace) -> int:
     return EXIT_OK if verification.ok else EXIT_FAILED
 
 
+def _retime(args: argparse.Namespace) -> int:
+    from planner.retime import run_retime
+    return run_retime(Path(args.source), Path(args.out), args.force, plots=not args.no_plots)
+
+
 def _scenarios(_: argparse.Namespace) -> int:
     from planner.problem import builtin_scenarios
     for name, description in builtin_scenarios().items():
@@ -169,6 +174,11 @@ def _parser() -> argparse.ArgumentParser:
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
+    p = command("retime", "retime a plan's path or waypoints with TOPP-RA, certified on a 1 ms grid", _retime)
+    p.add_argument("source", help="a result folder (RUN_DIR) or a WAYPOINTS.toml scenario")
+    p.add_argument("--out", required=True, help="result folder")
+    p.add_argument("--force", action="store_true", help="replace an existing result folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     command("scenarios", "list the built-in scenarios", _scenarios)
     p = command("study", "run a study (paper figure or analysis)", _study)
     p.add_argument("name")

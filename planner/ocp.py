@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -81,7 +82,7 @@ class OCPSettings:
     on the single-arm reach 9 iterations, 0.08 s against L-BFGS's 25, 0.28 s; but
     Gauss-Newton, blind to the curvature of the base's SE(3) integration, needed
     400+ iterations for a 1 cm shift of the dual-arm target, hence "auto"."""
-    hessian_approximation: str = "auto"
+    hessian_approximation: str = "gauss-newton"
     compile_kernels: bool = True
 
 
@@ -109,6 +110,8 @@ class _Kernels:
         if robot.floating:
             mass = self.sym.crba()(q)
             v_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ v_arm)
+            self.base_curvature = self._base_curvature(ca.Function("base_velocity", [q, v_arm], [v_base]),
+                                                       compile_kernels)
             v = ca.vertcat(v_base, v_arm)
             nle = self.sym.nonlinear_effects()(q, v)
             a_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6])
@@ -123,6 +126,18 @@ class _Kernels:
         self.inverse_dynamics = build(ca.Function("inverse_dynamics", [q, v_arm, a_arm], [tau, v, a],
                                                       ["q", "v_arm", "a_arm"], ["tau", "v", "a"]))
         self.rig = build(self._rig_function(q, v_arm, a_arm, v, a, qdot, arms, rig))
+
+    def _base_curvature(self, base_velocity: ca.Function, compile_kernels: bool) -> ca.Function:
+        """``λᵀ`` (7,) times the base rows of one trapezoidal SE(3) step, compiled with its
+        Hessian: the curvature the Gauss-Newton Hessian must keep for a floating base."""
+        nq, n = self.sym.nq, len(self.robot.arm_joint_names)
+        q0, q1 = ca.SX.sym("q0", nq), ca.SX.sym("q1", nq)
+        v0, v1 = ca.SX.sym("v0", n), ca.SX.sym("v1", n)
+        h, lam = ca.SX.sym("h"), ca.SX.sym("lam", 7)
+        step = ca.vertcat(h * (base_velocity(q0, v0) + base_velocity(q1, v1)) / 2, ca.SX.zeros(n))
+        residual = q1[:7] - self.sym.integrate()(q0, step)[:7]
+        fun = ca.Function("base_curvature", [q0, v0, q1, v1, h, lam], [ca.dot(lam, residual)])
+        return _compiled(fun, hessian=True) if compile_kernels else fun
 
     def _rig_function(self, q, v_arm, a_arm, v, a, qdot, arms, rig) -> ca.Function:
         gimbals = [self.sym.frame_position(f)(q) for f in self.robot.gimbal_frames]
@@ -148,11 +163,11 @@ class _Kernels:
             ["s", "s_dot", "s_ddot", "s_force", "gimbal_z", "inclination", "gimbal_z_ddot"])
 
 
-def _compiled(fun: ca.Function) -> ca.Function:
-    """``fun`` compiled to C with its Jacobian (cached on disk by a hash of the code);
-    ``fun`` itself where no C compiler is available."""
+def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:
+    """``fun`` compiled to C with its Jacobian (and Hessian), cached on disk by a hash
+    of the code; ``fun`` itself where no C compiler is available."""
     try:
-        return compile_function(fun, with_jacobian=True)
+        return compile_function(fun, with_jacobian=True, with_hessian=hessian)
     except RuntimeError:
         return fun
 
@@ -222,6 +237,13 @@ class OCP:
         self._shapes = (nq, n, N)
         constraints: list[_Constraint] = []
         equalities: list[ca.MX] = []
+        self._curved: list[tuple[int, int, Callable[[ca.MX], ca.MX]]] = []
+
+        def curved(expr: ca.MX, weighted: Callable[[ca.MX], ca.MX]) -> None:
+            """An equality whose curvature the Gauss-Newton Hessian keeps: ``weighted(λ)``
+            is ``λᵀ expr`` through twice-differentiable functions."""
+            self._curved.append((sum(e.numel() for e in equalities), expr.numel(), weighted))
+            equalities.append(expr)
 
         q_arm = Q[arm_q.tolist(), :]
         equalities.append(ca.vec(q_arm[:, 1:] - q_arm[:, :-1] - h * V[:, :-1] - h**2 / 2 * A))
@@ -232,7 +254,10 @@ class OCP:
         if robot.floating:
             integrate = self.kernels.sym.integrate().map(N)
             step = ca.vertcat(h * (v_full0[:6, :] + v_full1[:6, :]) / 2, ca.MX.zeros(n, N))
-            equalities.append(ca.vec(Q[:7, 1:] - integrate(Q[:, :-1], step)[:7, :]))
+            curvature = self.kernels.base_curvature.map(N)
+            curved(ca.vec(Q[:7, 1:] - integrate(Q[:, :-1], step)[:7, :]),
+                   lambda lam: ca.sum2(curvature(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], ca.repmat(h, 1, N),
+                                                 ca.reshape(lam, 7, N))))
         equalities.append(Q[:, 0] - self.start_q)
         equalities.append(V[:, 0])
         equalities.append(V[:, -1])
@@ -246,7 +271,8 @@ class OCP:
             equalities.append(Q[arm_q.tolist(), knot] - arm_values)
         for i, frame in enumerate(self.goal.positions):
             offset = len(self.goal.joints) + 3 * i
-            equalities.append(self.kernels.sym.frame_position(frame)(Q[:, -1]) - targets[offset:offset + 3])
+            reach = self.kernels.sym.frame_position(frame)(Q[:, -1]) - targets[offset:offset + 3]
+            curved(reach, lambda lam, reach=reach: ca.dot(lam, reach))
 
         names = list(robot.arm_joint_names)
         limit = model.effortLimit[robot.arm_v_indices] * s.torque_scale - s.gravity_margin_Nm
@@ -301,8 +327,6 @@ class OCP:
         """IPOPT's Hessian: Gauss-Newton (2 JᵀJ of the least-squares objective, the
         constraints' curvature left out), L-BFGS, or CasADi's exact Hessian."""
         choice = self.settings.hessian_approximation
-        if choice == "auto":
-            choice = "limited-memory" if self.robot.floating else "gauss-newton"
         if choice == "limited-memory":
             return {"ipopt.hessian_approximation": "limited-memory"}
         if choice == "exact":
@@ -313,7 +337,11 @@ class OCP:
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
         jac = ca.jacobian(self._residual, x)
         scale = MIN_TIME_REGULARIZATION if self.settings.duration_s is None else 1.0
-        hessian = ca.triu(2 * scale * lam_f * ca.mtimes(jac.T, jac))
+        hessian = 2 * scale * lam_f * ca.mtimes(jac.T, jac)
+        if self._curved:
+            weighted = sum(term(lam_g[offset:offset + rows]) for offset, rows, term in self._curved)
+            hessian = hessian + ca.hessian(weighted, x)[0]
+        hessian = ca.triu(hessian)
         return {"hess_lag": ca.Function("nlp_hess_l", [x, targets, lam_f, lam_g], [hessian],
                                         ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])}
 

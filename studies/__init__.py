@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-from studies import dd_torque_budget, fig09, fig11, fig12, fig13_14
+from studies import dd_torque_budget, fig09, fig11, fig12, fig13_14, time_optimal
 
 Study = Callable[[Path], dict[str, float]]
 
@@ -24,6 +24,7 @@ STUDIES: dict[str, Study] = {
     "fig12": fig12.study,
     "fig13_14": fig13_14.study,
     "dd_torque_budget": dd_torque_budget.study,
+    "time_optimal": time_optimal.study,
 }
 
 

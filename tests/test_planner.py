@@ -11,7 +11,7 @@ from planner.cli import main
 from planner.pipeline import build_ocp, make_setup
 from planner.problem import builtin_scenarios, load_scenario
 
-BUILTINS = ("two-link-point-to-point", "single-arm-reach", "dual-arm-reach")
+BUILTINS = ("two-link-point-to-point", "single-arm-reach", "dual-arm-reach", "dual-arm-min-time")
 PLAN_KEYS = {"t", "q", "v", "tau", "joint_names", "gimbal_xyz", "suspension_point_xyz", "suspension_q",
              "suspension_v", "suspension_a", "suspension_force", "wire_tension", "wire_length",
              "wire_inclination", "wire_names", "suspension_joint_names"}

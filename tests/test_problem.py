@@ -31,7 +31,7 @@ IK_POSITION_TOL_M = 1e-6
 BOUND_TOL_RAD = 1e-12
 START_TOL_RAD = 1e-9
 
-BUILTINS = ("dual-arm-reach", "single-arm-reach", "two-link-point-to-point")
+BUILTINS = ("dual-arm-reach", "dual-arm-min-time", "single-arm-reach", "two-link-point-to-point")
 DUAL_ARM_FILE = str(BUILTIN_DIR / "dual-arm-reach.toml")
 UNFOLLOWABLE_ARM_Q = "[0.0, 0.5, 2.0, 0.0, 0.0, 0.0]"
 """Elbow folded back under the shoulder: J5 lies behind J3, so φ_L2 leaves its range."""
@@ -259,7 +259,7 @@ OVERRIDE_ERRORS = {
                             "(2, 10]"]),
     "not KEY=VALUE": (["limits"], ScenarioError, "--set", ["limits = 'limits'", "KEY=VALUE"]),
     "set inside a number": (["knots.x=1"], ScenarioError, "--set",
-                            ["knots = 40", "not a table, so knots.x cannot be set"]),
+                            ["knots = 20", "not a table, so knots.x cannot be set"]),
     "unreachable position": (["goal.left.position=[3.0, 0.3, 1.0]"], UnreachableTargetError, "--set",
                              ["goal.left.position = [3.0, 0.3, 1.0]", "unreachable", "1.15 m from the target",
                               "2.550 m from left/J1", "reaches at most 1.400 m"]),

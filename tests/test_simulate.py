@@ -153,3 +153,88 @@ def test_a_fixed_base_dual_arm_ground_run_has_all_four_wires():
                              np.zeros(12), record_every=10)
     assert result.success
     assert result.wire_tension.shape == (41, 4) and result.suspension_q.shape == (41, 8)
+
+
+BACKEND_AGREEMENT_TOL = 1e-9
+"""Compiled against numeric backend: the same RK4 on the same physics, so round-off only."""
+
+
+def _cosine_torques(n, t):
+    amplitude = np.resize([3.0, 3.0, 2.0, 1.0, 1.0, 1.0], n)
+    omega = 2 * np.pi * np.resize([1.0, 1.2, 1.4, 1.6, 1.8, 2.0], n)
+    return amplitude * np.cos(omega * np.asarray(t)[..., None])
+
+
+def _assert_backends_agree(compiled, numeric):
+    assert (compiled.status, compiled.message, compiled.events) == (numeric.status, numeric.message, numeric.events)
+    for name in ("t", "q", "v", "tau", "momentum", "kinetic_energy", "suspension_q", "suspension_ref",
+                 "following_error", "wire_tension", "wire_length", "wire_inclination", "suspension_xyz"):
+        a, b = getattr(compiled, name), getattr(numeric, name)
+        assert (a is None) == (b is None), name
+        if a is not None:
+            assert a.shape == b.shape, name
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=BACKEND_AGREEMENT_TOL, err_msg=name)
+
+
+@pytest.mark.parametrize("series", [True, False], ids=["TorqueSeries", "callable"])
+def test_compiled_space_backend_equals_numeric(series):
+    robot = space_robot()
+    v0 = np.zeros(robot.model.nv)
+    v0[:6] = [0.02, -0.01, 0.01, 0.01, 0.02, -0.015]
+    v0[6:] = 0.05 * np.cos(np.arange(12))
+    grid = np.arange(0.0, 0.5 + 1e-9, 1e-3)
+    tau = (TorqueSeries(grid, _cosine_torques(12, grid)) if series
+           else (lambda t, q, v: _cosine_torques(12, t) - 0.1 * v[6:]))  # state feedback: evaluated every step
+    runs = [simulate_space(robot, tau, (0.0, 0.5), _dual_arm_start(robot), v0, record_every=7, backend=backend)
+            for backend in ("compiled", "numeric")]
+    _assert_backends_agree(*runs)
+    assert np.ptp(runs[0].q[:, 7:], axis=0).max() > 0.01
+
+
+@pytest.mark.parametrize("make_robot", [fixed_base_robot, space_robot], ids=["fixed-base", "free-floating"])
+@pytest.mark.parametrize("series", [True, False], ids=["TorqueSeries", "callable"])
+def test_compiled_ground_backend_equals_numeric(make_robot, series):
+    robot = make_robot()
+    rig = RigParams()
+    grid = np.arange(0.0, 0.3 + 1e-9, 1e-3)
+    tau = TorqueSeries(grid, _cosine_torques(12, grid)) if series else (lambda t, q, v: _cosine_torques(12, t))
+    runs = [simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.3), _dual_arm_start(robot),
+                            np.zeros(robot.model.nv), record_every=1, backend=backend)
+            for backend in ("compiled", "numeric")]
+    _assert_backends_agree(*runs)
+    assert runs[0].success and np.abs(runs[0].suspension_q - runs[0].suspension_q[0]).max() > 1e-3
+
+
+def test_compiled_ground_backend_follows_a_schedule_and_the_ideal_rig_like_numeric():
+    robot = two_link_arm()
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    start = arms[0].inverse_kinematics(gimbal_positions(robot, robot.model.createData(), robot.neutral()))
+    t = np.arange(0.0, 0.21, 0.01)
+    schedule = SuspensionSchedule(t=t, q=np.tile(start + [0.0, 0.0, 0.0, 0.05], (t.size, 1)),
+                                  v=np.zeros((t.size, 4)), a=np.zeros((t.size, 4)))
+    tau = _bang_bang([0.0, 1.0], 0.1, 0.2)
+    for kwargs in (dict(schedule=schedule), dict(ideal=True)):
+        runs = [simulate_ground(robot, rig, arms, tau, (0.0, 0.2), robot.neutral(), np.zeros(2), dt=2e-3,
+                                backend=backend, **kwargs) for backend in ("compiled", "numeric")]
+        _assert_backends_agree(*runs)
+
+
+def test_an_unknown_backend_is_refused():
+    robot = two_link_arm()
+    with pytest.raises(ValueError, match="backend = 'gpu': allowed 'compiled', 'numeric'"):
+        simulate_space(robot, lambda t, q, v: np.zeros(2), (0, 0.1), robot.neutral(), np.zeros(2), backend="gpu")
+
+
+def test_without_a_compiler_the_compiled_backend_warns_and_runs_numeric(monkeypatch):
+    import dynamics.compiled_rhs
+
+    def no_gcc(robot, cache_dir=None):
+        raise RuntimeError("compiler not found while running gcc")
+    monkeypatch.setattr(dynamics.compiled_rhs, "space_kernels", no_gcc)
+    robot = two_link_arm()
+    tau = _bang_bang([0.0, 1.0], 0.05, 0.1)
+    with pytest.warns(RuntimeWarning, match="running backend='numeric': compiler not found"):
+        fallback = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2))
+    numeric = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2), backend="numeric")
+    np.testing.assert_array_equal(fallback.q, numeric.q)

@@ -34,6 +34,11 @@ EXPECTED = {
     "fig13_14": ({"tension_peak_hz", "max_tension_variation_N"}, {"fig13_tension", "fig14_tension_spectrum"}),
     "dd_torque_budget": ({"max_gravity_torque_ratio_without_wires", "max_gravity_torque_ratio_with_wires"},
                          {"dd_torque_budget"}),
+    "time_optimal": ({f"{path}/{method}/{key}" for path in ("two-link-point-to-point", "single-arm-reach",
+                                                            "dual-arm-reach")
+                      for method in ("bare_toppra", "retime", "min_time_ocp", "retime_of_min_time_path")
+                      for key in ("duration_s", "worst_limit_ratio", "max_joint_error_space_vs_ground_rad")},
+                     {"time_optimal"}),
 }
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

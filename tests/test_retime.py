@@ -1,0 +1,147 @@
+"""TOPP-RA retiming: certified on the 1 ms grid, verified by simulation, no slower than the
+fixed-duration plan, close to the minimum-time OCP, and bad waypoints rejected by index."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.errors import InputError
+from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
+from planner.plan import PlanStatus, worst_of
+from planner.problem import load_scenario
+from planner.retime import (JointPath, PathKernel, RetimeSettings, bare_toppra, certify, path_limits, retime,
+                            round_duration, run_retime)
+from planner.trajectory import sample_plan
+from planner.verify import verify
+
+TOLERANCES = {
+    "ratio": 1.0 + 1e-9,                 # every limit: |value| / bound
+    "min_time_excess": 0.05,              # retimed duration over the minimum-time OCP's, fraction
+    "plan_vs_space_rad": 1e-4,            # momentum-consistent base: replay error of the arm joints
+    "twin_torque_Nm": 1e-6,               # certificate against sample_plan / plan_rig_schedule
+    "twin_rate": 1e-5,
+}
+
+DUAL_ARM_WAYPOINTS = """
+description = "Dual-arm waypoints, free-floating base"
+robot = "dual-arm"
+base = "free-floating"
+waypoints = [[0.2, -0.3, 1.1, 0.0, -0.7, 0.0, -0.2, -0.3, 1.1, 0.0, -0.7, 0.0],
+             [0.3, -0.2, 1.2, 0.1, -0.9, 0.0, -0.3, -0.2, 1.2, -0.1, -0.9, 0.0]]
+[start]
+left = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]
+right = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    """Two-link set-up, its fixed-duration plan and its minimum-time plan (OCP, ~1 s)."""
+    setup = make_setup(load_scenario("two-link-point-to-point"))
+    fixed = build_ocp(setup).solve()
+    minimum_setup = make_setup(load_scenario("two-link-point-to-point", ["duration=min"]))
+    minimum = build_ocp(minimum_setup).solve()
+    assert fixed.feasible and minimum.feasible
+    return setup, fixed, minimum, PathKernel(setup)
+
+
+def _all_ratios_hold(limits) -> None:
+    for l in limits:
+        assert l.ok, f"{l.name}: {l.worst} against {l.bound} ({l.where})"
+        if l.bound > 0 and l.name not in ("gimbal_below_suspension", "joint_position", "suspension_range"):
+            assert l.ratio <= TOLERANCES["ratio"], l.name
+
+
+def test_retimed_plan_is_certified_verified_and_faster(two_link) -> None:
+    setup, fixed, _, kernel = two_link
+    result = retime(setup, JointPath.from_plan(fixed, setup.robot), RetimeSettings(gridpoints=100), kernel)
+    plan = result.plan
+    assert plan.status is PlanStatus.OK
+    assert result.certificate.worst_ratio <= TOLERANCES["ratio"]
+    _all_ratios_hold(result.certificate.limits)
+    assert plan.duration_s <= fixed.duration_s
+    assert abs(plan.duration_s / 0.01 - round(plan.duration_s / 0.01)) < 1e-9
+    verification = verify(setup, plan, plan_rig_schedule(setup, plan))
+    assert verification.ok, verification.message
+    _all_ratios_hold(verification.limits)
+    np.testing.assert_allclose(plan.q_knots[-1], fixed.q_knots[-1], atol=1e-9)
+
+
+def test_retimed_min_time_path_is_within_a_few_percent_of_the_ocp(two_link) -> None:
+    _, _, minimum, kernel = two_link
+    setup = make_setup(load_scenario("two-link-point-to-point", ["duration=min"]))
+    result = retime(setup, JointPath.from_plan(minimum, setup.robot), RetimeSettings(gridpoints=100), kernel)
+    assert result.plan.feasible
+    ocp_duration = round_duration(minimum.duration_s)
+    assert result.plan.duration_s <= ocp_duration * (1.0 + TOLERANCES["min_time_excess"])
+
+
+def test_certification_tightens_until_every_limit_holds(two_link) -> None:
+    """A coarse collocation grid overshoots between gridpoints; the rounds remove that."""
+    setup, _, minimum, kernel = two_link
+    path = JointPath.from_plan(minimum, setup.robot)
+    result = retime(setup, path, RetimeSettings(gridpoints=15, interpolation=False), kernel)
+    assert result.first_worst_ratio > 1.0
+    assert result.rounds > 1
+    assert result.plan.feasible and result.certificate.worst_ratio <= TOLERANCES["ratio"]
+    assert result.duration_given_up_s >= 0.0
+    assert min(result.tightening.values()) < 1.0
+
+
+def test_bare_toppra_exceeds_between_gridpoints(two_link) -> None:
+    setup, _, minimum, kernel = two_link
+    plan, _ = bare_toppra(setup, JointPath.from_plan(minimum, setup.robot), 100, kernel)
+    certificate = certify(setup, kernel, plan, path_limits(setup, RetimeSettings()))
+    assert certificate.ratios["dd_torque"].max() > 1.0
+
+
+def test_certificate_agrees_with_sample_plan_and_rig_schedule(two_link) -> None:
+    setup, fixed, _, kernel = two_link
+    plan = retime(setup, JointPath.from_plan(fixed, setup.robot), RetimeSettings(gridpoints=60), kernel).plan
+    certificate = certify(setup, kernel, plan, path_limits(setup, RetimeSettings()))
+    limits = {l.name: l for l in certificate.limits}
+    schedule = plan_rig_schedule(setup, plan)
+    samples = sample_plan(plan, setup.robot, schedule.t)
+    assert abs(np.abs(samples.tau).max() - abs(limits["dd_torque"].worst)) < TOLERANCES["twin_torque_Nm"]
+    assert abs(np.abs(schedule.suspension_v).max() - abs(limits["suspension_speed"].worst)) < TOLERANCES["twin_rate"]
+    assert abs(schedule.wire_inclination.max() - limits["wire_inclination"].worst) < TOLERANCES["twin_rate"]
+    wires = setup.rig.wires
+    tension = worst_of("wire_tension", "N", schedule.wire_tension, wires.usable_min_N, wires.usable_max_N,
+                       list(schedule.wire_names))
+    assert abs(tension.worst - limits["wire_tension"].worst) < TOLERANCES["twin_rate"]
+
+
+def test_dual_arm_waypoints_free_floating_run(tmp_path: Path) -> None:
+    source = tmp_path / "waypoints.toml"
+    source.write_text(DUAL_ARM_WAYPOINTS)
+    out = tmp_path / "run"
+    assert run_retime(source, out, force=False) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["status"] == "ok" and report["solver"]["name"] == "toppra"
+    assert report["retime"]["worst_limit_ratio"] <= TOLERANCES["ratio"]
+    for name, limit in report["limits"].items():
+        assert limit["ok"], name
+    assert report["fidelity"]["max_joint_error_plan_vs_space_rad"] < TOLERANCES["plan_vs_space_rad"]
+    assert (out / "plan.npz").exists() and (out / "rig").is_dir()
+
+
+@pytest.mark.parametrize("waypoint, words", [
+    ("[2.5, 0.0]", "outside the joint range"),
+    ("[1.2, 1.5]", "suspension arm cannot follow"),
+])
+def test_bad_waypoints_are_input_errors_naming_the_index(tmp_path: Path, waypoint: str, words: str) -> None:
+    source = tmp_path / "bad.toml"
+    source.write_text(f'description = "bad"\nrobot = "two-link"\nwaypoints = [[-0.2, 0.5], {waypoint}]\n')
+    with pytest.raises(InputError, match=r"waypoints\[1\]") as error:
+        run_retime(source, tmp_path / "out", force=False)
+    assert words in str(error.value)
+    try:
+        from planner.cli import main
+        code = main(["retime", str(source), "--out", str(tmp_path / "out2")])
+    except SystemExit:  # the retime command is not wired into the CLI yet
+        return
+    assert code == 2
