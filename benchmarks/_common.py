@@ -53,7 +53,7 @@ def run_json(module: str, args: list[str], env: dict[str, str] | None = None,
                               timeout=timeout_s, check=False)
     except subprocess.TimeoutExpired:
         return {"error": f"timed out after {timeout_s:.0f} s: {' '.join(command)}"}
-    lines = [l for l in done.stdout.splitlines() if l.strip()]
+    lines = [line for line in done.stdout.splitlines() if line.strip()]
     if done.returncode != 0 or not lines:
         tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
         return {"error": f"exit {done.returncode}: " + " | ".join(tail)}

@@ -37,14 +37,15 @@ import json
 import pstats
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from benchmarks._common import machine, peak_rss_mib
+from dynamics.compiled_rhs import ground_kernels, space_kernels
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel, fixed_base_robot, space_robot
-from dynamics.compiled_rhs import ground_kernels, space_kernels
 from dynamics.simulate import TorqueSeries, simulate_ground, simulate_space
 from dynamics.testbed import suspension_for
 
@@ -135,7 +136,8 @@ def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "
             break
         scale /= 2
     return {"case": f"{name} [{backend}]", "backend": backend, "kernel_build_s": build_s,
-            "status": result.status, "message": result.message, "torque_amplitude_scale": scale, "sim_s": duration, "steps": result.n_steps,
+            "status": result.status, "message": result.message, "torque_amplitude_scale": scale,
+            "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
             "events": [f"{e.kind}:{e.name}@{e.time_s:.2f}s x{e.count}" for e in result.events],

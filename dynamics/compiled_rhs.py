@@ -31,8 +31,8 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import pathlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -42,7 +42,7 @@ from dynamics import symbolic
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import SymbolicModel, compile_function
+from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
 
 __all__ = ["CompiledKernel", "KernelCall", "GroundKernels", "SpaceKernels", "ground_kernels",
            "space_kernels", "SPACE_CHUNK_STEPS", "IK_DIFFERENCE_STEP"]
@@ -76,7 +76,7 @@ class CompiledKernel:
         self.external = compile_function(fun, cache_dir=cache_dir, opt=_OPT)
         self.native = None
         self.work = (0, 0, 0, 0)
-        path = _library_path(fun, cache_dir)
+        path = symbolic.compiled_library(fun, cache_dir, _OPT)
         try:
             library = ctypes.CDLL(str(path))
             native = getattr(library, self.name)
@@ -133,39 +133,6 @@ class KernelCall:
         for array, value in zip(self.outputs, values):
             array[...] = np.asarray(ca.DM(value).full()).T
         return self.outputs
-
-
-def _library_path(fun: ca.Function, cache_dir: pathlib.Path | None) -> pathlib.Path:
-    """Where :func:`compile_function` put the library of ``fun`` (its documented naming)."""
-    source = symbolic._generate_c_source(fun, False)
-    digest = hashlib.sha256(f"{_OPT}\n{source}".encode()).hexdigest()
-    directory = pathlib.Path(cache_dir) if cache_dir is not None else symbolic._default_cache_dir()
-    return directory / f"{fun.name()}_{digest}.so"
-
-
-# --------------------------------------------------------------------------
-# Symbolic pieces.
-# --------------------------------------------------------------------------
-
-
-def _quaternion_rotation(quat: ca.SX) -> ca.SX:
-    x, y, z, w = quat[0], quat[1], quat[2], quat[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
-    )
-
-
-def configuration_rate(floating: bool, q: ca.SX, v: ca.SX) -> ca.SX:
-    """dq/dt (nq,) as :func:`dynamics.simulate._configuration_rate`, in SX."""
-    if not floating:
-        return v
-    x, y, z, w = q[3], q[4], q[5], q[6]
-    wx, wy, wz = v[3], v[4], v[5]
-    quat_rate = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
-                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
-    return ca.vertcat(ca.mtimes(_quaternion_rotation(q[3:7]), v[0:3]), quat_rate, v[6:])
 
 
 def _gravity_free(model: pin.Model) -> pin.Model:

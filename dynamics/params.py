@@ -13,8 +13,8 @@ and what is allowed.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Sequence
 
 STANDARD_GRAVITY = 9.81
 """Gravity on the rig floor, m/s² (DESIGN.md §1)."""

@@ -20,9 +20,9 @@ Models: :func:`space_robot` (free-flyer base, DESIGN.md (a)), :func:`fixed_base_
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 import pinocchio as pin

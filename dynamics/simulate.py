@@ -39,10 +39,10 @@ motion, as the paper's rig does numerically.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Sequence
-
 import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -363,7 +363,7 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
     return recorder.result(status, message, robot)
 
 
-def _compiled_loop(runner: "KernelCall", grid: np.ndarray, x: np.ndarray, dt: float, torque: TorqueCallable,
+def _compiled_loop(runner: KernelCall, grid: np.ndarray, x: np.ndarray, dt: float, torque: TorqueCallable,
                    series: np.ndarray | None, nq: int, nv: int, recorder: _Recorder, sample_steps: int,
                    on_sample: Callable[[int, np.ndarray, np.ndarray], str | None] | None,
                    extra: Callable[[int, np.ndarray], dict[str, np.ndarray]] | None) -> tuple[int, str]:
@@ -627,7 +627,7 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
     return SimulationResult(**{**result.__dict__, "events": events})
 
 
-def _ground_compiled(kernels: "GroundKernels", tau: TorqueCallable | TorqueSeries, torque: TorqueCallable,
+def _ground_compiled(kernels: GroundKernels, tau: TorqueCallable | TorqueSeries, torque: TorqueCallable,
                      grid: np.ndarray, x: np.ndarray, dt: float, nominal: np.ndarray,
                      schedule: SuspensionSchedule | None, ideal: bool, recorder: _Recorder, susp: _SuspensionRig,
                      nq: int, nv: int, nw: int, ns4: int, per_sample: int,

@@ -36,9 +36,10 @@ wire pulls its suspension point down towards its gimbal.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Callable
+from typing import Any
 
 import casadi
 import numpy as np
@@ -306,7 +307,7 @@ class SuspensionArm:
         excess = offset - radius[k]
         target = pts[k, point - 1]
         return SuspensionReachError(
-            f"{'sample %d: ' % k if series else ''}{self.name} suspension arm cannot reach "
+            f"{f'sample {k}: ' if series else ''}{self.name} suspension arm cannot reach "
             f"suspension point {point} at W ({target[0]:.4f}, {target[1]:.4f}) m: it lies "
             f"{excess:.4g} m inside the offset circle of radius {offset:.4g} m around the axis "
             f"of {joint} (distance {radius[k]:.4g} m)",
@@ -321,7 +322,7 @@ class SuspensionArm:
         excess = abs(value - bound)
         target = pts[k, point - 1]
         return SuspensionReachError(
-            f"{'sample %d: ' % k if series else ''}{self.name} suspension arm: joint {name} = "
+            f"{f'sample {k}: ' if series else ''}{self.name} suspension arm: joint {name} = "
             f"{value:.6g} {unit} for suspension point {point} at W ({target[0]:.4f}, "
             f"{target[1]:.4f}) m is outside its range [{lo:.6g}, {hi:.6g}] {unit} by "
             f"{excess:.4g} {unit}",

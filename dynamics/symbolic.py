@@ -30,8 +30,8 @@ import pathlib
 import re
 import subprocess
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -42,6 +42,8 @@ __all__ = [
     "SymbolicModel",
     "UnsupportedJointError",
     "compile_function",
+    "compiled_library",
+    "configuration_rate",
 ]
 
 SMALL_ANGLE_SQUARED = 1e-8
@@ -663,7 +665,8 @@ class SymbolicModel:
         for i in reversed(self._joint_range()):
             subspace_i = self._joints[i].subspace
             forces = ca.horzcat(*[composite[i].apply(subspace_i[:, k]) for k in range(subspace_i.size2())])
-            blocks[i, i] = _symmetric(lambda r, c: ca.mtimes(subspace_i[:, r].T, forces[:, c]), subspace_i.size2())
+            blocks[i, i] = _symmetric(lambda r, c, s=subspace_i, f=forces: ca.mtimes(s[:, r].T, f[:, c]),
+                                      subspace_i.size2())
             ancestor = i
             while self._parent(ancestor) > 0:
                 forces = local[ancestor].forces_to_parent(forces)
@@ -822,10 +825,34 @@ def compile_function(fun: ca.Function, cache_dir: pathlib.Path | None = None, op
     function; ``with_hessian`` adds its Jacobian too (``jac_jac_NAME``), for
     second-order derivatives.
     """
+    target = compiled_library(fun, cache_dir, opt, with_jacobian, with_hessian)
+    return ca.external(fun.name(), str(target))
+
+
+def compiled_library(fun: ca.Function, cache_dir: pathlib.Path | None = None, opt: str = "-O1",
+                     with_jacobian: bool = False, with_hessian: bool = False) -> pathlib.Path:
+    """The cached shared library of ``fun`` (see :func:`compile_function`), compiled if missing."""
     source = _generate_c_source(fun, 2 if with_hessian else int(with_jacobian))
     digest = hashlib.sha256(f"{opt}\n{source}".encode()).hexdigest()
     directory = pathlib.Path(cache_dir) if cache_dir is not None else _default_cache_dir()
     target = directory / f"{fun.name()}_{digest}.so"
     if not target.exists():
         _compile_shared_object(source, target, opt)
-    return ca.external(fun.name(), str(target))
+    return target
+
+
+def configuration_rate(floating: bool, q: ca.SX, v: ca.SX) -> ca.SX:
+    """dq/dt (nq,) for velocity ``v`` (nv,): ``v`` itself for a model of 1-DOF joints;
+    with a free-flyer first (``q = [x y z qx qy qz qw ...]``, ``v`` linear then angular in
+    the LOCAL frame), ``ṗ = R v_lin`` and ``q̇uat = ½ quat ⊗ (0, ω)``."""
+    if not floating:
+        return v
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    rotation = ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+    wx, wy, wz = v[3], v[4], v[5]
+    quat_rate = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
+                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
+    return ca.vertcat(ca.mtimes(rotation, v[:3]), quat_rate, v[6:])

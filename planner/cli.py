@@ -9,8 +9,8 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from dynamics.params import RigParams, RobotParams, newton_to_kgf
 from dynamics.robot import dual_arm_urdf, space_robot
@@ -27,9 +27,9 @@ def _progress(step: int, total: int, text: str) -> None:
 
 def _table(limits: Sequence[LimitReport], fidelity: dict[str, float]) -> None:
     print(f"{'limit':<26}{'worst':>12}{'bound':>12}{'margin':>12}  {'unit':<12}ok   where")
-    for l in limits:
-        print(f"{l.name:<26}{l.worst:>12.5g}{l.bound:>12.5g}{l.margin:>12.5g}  {l.unit:<12}"
-              f"{'yes' if l.ok else 'NO ':<5}{l.where}")
+    for limit in limits:
+        print(f"{limit.name:<26}{limit.worst:>12.5g}{limit.bound:>12.5g}{limit.margin:>12.5g}  {limit.unit:<12}"
+              f"{'yes' if limit.ok else 'NO ':<5}{limit.where}")
     for key, value in fidelity.items():
         print(f"{key:<40}{value:>12.5g}")
 
@@ -128,10 +128,11 @@ def _summary(_: argparse.Namespace) -> int:
     arm = robot_params.arm
     model = space_robot(robot_params).model
     print("spacebed default robot and rig")
-    print(f"  space robot: {model.nq} configuration / {model.nv} velocity coordinates (free-flyer base + 12 arm joints)")
+    print(f"  space robot: {model.nq} configuration / {model.nv} velocity coordinates "
+          f"(free-flyer base + 12 arm joints)")
     print(f"  base: {robot_params.base.mass_kg:.1f} kg")
     print(f"  per arm: {arm.mass_kg:.2f} kg, {arm.length_m:.2f} m (links "
-          f"{', '.join(f'{l:.2f}' for l in arm.link_lengths_m)} m; counterbalance "
+          f"{', '.join(f'{length:.2f}' for length in arm.link_lengths_m)} m; counterbalance "
           f"{arm.counterbalance_mass_kg:.2f} kg at {arm.counterbalance_offset_m:.2f} m behind J5)")
     print("  DD limits per joint (J1..J6): torque " + ", ".join(f"{t:g}" for t in arm.torque_limits_Nm)
           + " N·m; speed " + ", ".join(f"{s:g}" for s in arm.speed_limits_rad_s) + " rad/s")

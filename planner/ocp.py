@@ -27,8 +27,8 @@ by those names.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -37,7 +37,7 @@ import pinocchio as pin
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import SymbolicModel, compile_function
+from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
 from dynamics.wires import constant_tensions
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
 
@@ -75,13 +75,16 @@ class OCPSettings:
     weight_base_attitude: float = 10.0
     weight_smoothness: float = 0.01
     max_iterations: int = 500
-    """IPOPT iteration cap.  hessian_approximation: "auto" (Gauss-Newton for a fixed
-    base, L-BFGS for a free-floating one), "gauss-newton", "limited-memory" or "exact".  Measured on a 2-core machine: the exact Hessian
-    of the dual-arm reach (N = 40) cost 5.6 s an iteration (95 s in all); L-BFGS on
-    compiled kernels 45 iterations, 4.6 s; Gauss-Newton 36 iterations, 3.8 s, and
-    on the single-arm reach 9 iterations, 0.08 s against L-BFGS's 25, 0.28 s; but
-    Gauss-Newton, blind to the curvature of the base's SE(3) integration, needed
-    400+ iterations for a 1 cm shift of the dual-arm target, hence "auto"."""
+    """IPOPT iteration cap.
+
+    hessian_approximation: "gauss-newton" (default: 2 JᵀJ of the least-squares
+    objective plus the exact curvature of the nonlinear equalities, the base's SE(3)
+    integration and the end-effector goals, from compiled Hessian kernels; the
+    inequalities' curvature is left out), "limited-memory" (L-BFGS) or "exact".
+    Measured on a 2-core machine for the dual-arm reach at N = 40: exact 5.6 s an
+    iteration (95 s); L-BFGS 45 iterations, 4.6 s; Gauss-Newton without the
+    equality curvature 36 iterations, 3.8 s (and 400+ for a 1 cm target shift);
+    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations."""
     hessian_approximation: str = "gauss-newton"
     compile_kernels: bool = True
 
@@ -117,7 +120,7 @@ class _Kernels:
             a_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6])
             a = ca.vertcat(a_base, a_arm)
             tau = (mass @ a + nle)[6:]
-            qdot = _free_flyer_rate(q, v)
+            qdot = configuration_rate(True, q, v)
         else:
             v, a = v_arm, a_arm
             tau = self.sym.rnea()(q, v, a)
@@ -170,19 +173,6 @@ def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:
         return compile_function(fun, with_jacobian=True, with_hessian=hessian)
     except RuntimeError:
         return fun
-
-
-def _free_flyer_rate(q: ca.SX, v: ca.SX) -> ca.SX:
-    """dq/dt of a free-flyer-first configuration for velocity v (local frame)."""
-    x, y, z, w = q[3], q[4], q[5], q[6]
-    rotation = ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
-    wx, wy, wz = v[3], v[4], v[5]
-    quat_rate = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
-                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
-    return ca.vertcat(rotation @ v[:3], quat_rate, v[6:])
 
 
 @dataclass
@@ -431,14 +421,14 @@ class OCP:
         x = self._round_duration(np.asarray(result["x"]).ravel())
         limits = self.limit_reports(x)
         return_status = str(stats.get("return_status", "unknown"))
-        violated = [l for l in limits if not l.ok]
+        violated = [limit for limit in limits if not limit.ok]
         equality_error = float(np.max(np.abs(np.asarray(result["g"]).ravel()[:self._n_equalities()]), initial=0.0))
         if stats.get("success", False) and not violated and equality_error < 1e-5:
             status, message = PlanStatus.OK, "every named limit holds at the knots"
         else:
             status = PlanStatus.INFEASIBLE
-            binding = ", ".join(f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})"
-                                for l in violated) or f"end conditions (error {equality_error:.3g})"
+            binding = (", ".join(limit.describe() for limit in violated)
+                       or f"end conditions (error {equality_error:.3g})")
             message = f"IPOPT: {return_status}; limits not met: {binding}"
         multipliers = (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
         return self._plan(x, status, message, limits,

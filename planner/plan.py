@@ -49,6 +49,10 @@ class LimitReport:
         """|worst| / bound (≤ 1 holds) for limits whose bound is positive."""
         return abs(self.worst) / self.bound if self.bound > 0 else float("nan")
 
+    def describe(self) -> str:
+        """One line for messages: name, where, worst value against its bound."""
+        return f"{self.name} ({self.where}: {self.worst:.4g} against {self.bound:.4g} {self.unit})"
+
     def to_dict(self) -> dict[str, object]:
         return {"worst": self.worst, "bound": self.bound, "margin": self.margin, "unit": self.unit,
                 "ok": self.ok, "where": self.where}
@@ -59,8 +63,9 @@ def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper:
     """The LimitReport of ``lower <= values <= upper``.
 
     ``values`` shape (K, n); ``lower``/``upper`` broadcast to it; ``labels`` (n,)
-    names the columns, ``times`` (K,) in s, if given, the rows.  The worst entry is the one with the smallest margin relative to its
-    half-range (so joints with different limits compare fairly).
+    names the columns, ``times`` (K,) in s, if given, the rows.  The worst entry is
+    the one with the smallest margin relative to its half-range (so joints with
+    different limits compare fairly).
     """
     values = np.atleast_2d(np.asarray(values, dtype=float))
     lower = np.broadcast_to(np.asarray(lower, dtype=float), values.shape)

@@ -59,11 +59,12 @@ from toppra.interpolator import AbstractGeometricPath
 
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionReachError
-from dynamics.symbolic import SymbolicModel, compile_function
+from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
 from planner.errors import InputError
 from planner.ocp import GIMBAL_CLEARANCE_M, tension_overshoot
-from planner.pipeline import FINE_STEP_S, Setup
+from planner.pipeline import Setup
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
+from planner.trajectory import zero_momentum_inverse_dynamics
 
 RIG_PERIOD_S = 0.01
 """Durations are rounded up to a multiple of the rig's 10 ms sampling period, s."""
@@ -164,19 +165,6 @@ class JointPath(AbstractGeometricPath):
 # --- symbolic kernel: everything along the path as a function of (q, v_arm, a_arm) ------
 
 
-def _free_flyer_rate(q: ca.SX, v: ca.SX) -> ca.SX:
-    """dq/dt of a free-flyer-first configuration for velocity v (local frame), as planner.ocp."""
-    x, y, z, w = q[3], q[4], q[5], q[6]
-    rotation = ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
-    wx, wy, wz = v[3], v[4], v[5]
-    quat_rate = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
-                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
-    return ca.vertcat(rotation @ v[:3], quat_rate, v[6:])
-
-
 KERNEL_OUTPUTS = ("tau", "v_base", "g", "g_dot", "g_ddot", "sigma", "sigma_dot", "sigma_ddot", "force")
 
 
@@ -207,7 +195,7 @@ class PathKernel:
             nle = sym.nonlinear_effects()(q, v)
             a = ca.vertcat(-ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6]), a_arm)
             tau = (mass @ a + nle)[6:]
-            qdot = _free_flyer_rate(q, v)
+            qdot = configuration_rate(True, q, v)
         else:
             v_base, v, a = ca.SX(0, 1), v_arm, a_arm
             tau = sym.rnea()(q, v, a)
@@ -589,7 +577,7 @@ class Certificate:
 
     @property
     def ok(self) -> bool:
-        return all(l.ok for l in self.limits)
+        return all(limit.ok for limit in self.limits)
 
 
 def predicted_tension(setup: Setup, t: np.ndarray, payout_rate: np.ndarray) -> np.ndarray:
@@ -835,9 +823,8 @@ def retime(setup: Setup, path: JointPath, settings: RetimeSettings = RetimeSetti
         status, message = PlanStatus.OK, f"every limit holds on the 1 ms grid after {rounds} TOPP-RA round(s)"
     else:
         status = PlanStatus.INFEASIBLE
-        message = ("certification failed after {} rounds: ".format(rounds)
-                   + ", ".join(f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})"
-                               for l in certificate.limits if not l.ok))
+        message = (f"certification failed after {rounds} rounds: "
+                   + ", ".join(limit.describe() for limit in certificate.limits if not limit.ok))
     solver = SolverStats("toppra", rounds, elapsed - build_time, build_time,
                          "certified" if certificate.ok else "not certified")
     plan = replace(plan, status=status, message=message, limits=certificate.limits, solver=solver)
@@ -865,11 +852,10 @@ def bare_toppra(setup: Setup, path: JointPath, gridpoints: int = 200,
     s = setup.scenario.limits
     torque = np.maximum(model0.effortLimit[arm_v] * s.torque_scale - s.gravity_margin_Nm, 1e-6)
     speed = model0.velocityLimit[arm_v] * s.speed_scale
-    from planner.trajectory import _inverse_dynamics
 
     def inverse_dynamics(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         q_full[arm_q] = q
-        return _inverse_dynamics(robot, model0, data, q_full, qd, qdd)[2]
+        return zero_momentum_inverse_dynamics(robot, model0, data, q_full, qd, qdd)[2]
 
     started = time.perf_counter()
     constraints = [toppra.constraint.JointTorqueConstraint(inverse_dynamics, np.column_stack([-torque, torque]),
@@ -971,7 +957,7 @@ def run_retime(source: Path, out: Path, force: bool, settings: RetimeSettings = 
         plot_fn = plot_run
     write_run(out, force, report, setup, plan, schedule, verification, plots=plot_fn)
     print(f"{'limit':<26}{'worst':>12}{'bound':>12}  ok")
-    for l in verification.limits:
-        print(f"{l.name:<26}{l.worst:>12.5g}{l.bound:>12.5g}  {'yes' if l.ok else 'NO'}")
+    for limit in verification.limits:
+        print(f"{limit.name:<26}{limit.worst:>12.5g}{limit.bound:>12.5g}  {'yes' if limit.ok else 'NO'}")
     print(f"{status.value}: {out}, duration {plan.duration_s:.3f} s, in {time.perf_counter() - started:.1f} s")
     return 0 if status is PlanStatus.OK else 1

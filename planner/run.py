@@ -11,8 +11,8 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -43,8 +43,8 @@ def report_dict(setup: Setup, plan: Plan, status: PlanStatus, limits: tuple[Limi
         "message": message,
         "scenario": setup.scenario.to_dict(),
         "solver": plan.solver.to_dict(),
-        "limits": {l.name: l.to_dict() for l in limits},
-        "limits_at_knots": {l.name: l.to_dict() for l in plan.limits},
+        "limits": {limit.name: limit.to_dict() for limit in limits},
+        "limits_at_knots": {limit.name: limit.to_dict() for limit in plan.limits},
         "fidelity": verification.fidelity if verification is not None else {},
         "duration_s": plan.duration_s,
         "knots": int(plan.t_knots.size - 1),

@@ -54,13 +54,13 @@ def sample_plan(plan: Plan, robot: RobotModel, times: np.ndarray) -> Samples:
             q = pin.interpolate(model, plan.q_knots[k], plan.q_knots[k + 1], fraction)
         q[arm_q] = plan.q_knots[k, arm_q] + v_arm_knots[k] * dt + 0.5 * plan.a_arm[k] * dt**2
         v_arm = np.zeros(arm_v.size) if resting else v_arm_knots[k] + plan.a_arm[k] * dt
-        v, a, tau = _inverse_dynamics(robot, model, data, q, v_arm, a_arm)
+        v, a, tau = zero_momentum_inverse_dynamics(robot, model, data, q, v_arm, a_arm)
         q_out[i], v_out[i], a_out[i], tau_out[i] = q, v, a, tau
     return Samples(t=times, q=q_out, v=v_out, a=a_out, tau=tau_out)
 
 
-def _inverse_dynamics(robot: RobotModel, model: pin.Model, data: pin.Data, q: np.ndarray, v_arm: np.ndarray,
-                      a_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def zero_momentum_inverse_dynamics(robot: RobotModel, model: pin.Model, data: pin.Data, q: np.ndarray,
+                                   v_arm: np.ndarray, a_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Full v, a and arm torques (0 g) for arm rates/accelerations; a floating base
     keeps zero momentum and feels no external force."""
     arm_v = robot.arm_v_indices

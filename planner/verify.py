@@ -153,7 +153,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         "base_attitude_drift_rad": drift,
         "planned_base_attitude_drift_rad": planned_drift,
     }
-    problems = [f"{l.name} ({l.where}: {l.worst:.4g} against {l.bound:.4g} {l.unit})" for l in limits if not l.ok]
+    problems = [limit.describe() for limit in limits if not limit.ok]
     problems += [f"simulation stopped: {r.message}" for r in (space, ground) if not r.success]
     problems += [f"rig event {e.kind} on {e.name} at {e.time_s:.3f} s" for e in ground.events]
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)

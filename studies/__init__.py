@@ -11,8 +11,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from studies import dd_torque_budget, fig09, fig11, fig12, fig13_14, time_optimal
 

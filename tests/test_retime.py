@@ -13,8 +13,17 @@ from planner.errors import InputError
 from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
 from planner.plan import PlanStatus, worst_of
 from planner.problem import load_scenario
-from planner.retime import (JointPath, PathKernel, RetimeSettings, bare_toppra, certify, path_limits, retime,
-                            round_duration, run_retime)
+from planner.retime import (
+    JointPath,
+    PathKernel,
+    RetimeSettings,
+    bare_toppra,
+    certify,
+    path_limits,
+    retime,
+    round_duration,
+    run_retime,
+)
 from planner.trajectory import sample_plan
 from planner.verify import verify
 
@@ -50,10 +59,10 @@ def two_link():
 
 
 def _all_ratios_hold(limits) -> None:
-    for l in limits:
-        assert l.ok, f"{l.name}: {l.worst} against {l.bound} ({l.where})"
-        if l.bound > 0 and l.name not in ("gimbal_below_suspension", "joint_position", "suspension_range"):
-            assert l.ratio <= TOLERANCES["ratio"], l.name
+    for limit in limits:
+        assert limit.ok, limit.describe()
+        if limit.bound > 0 and limit.name not in ("gimbal_below_suspension", "joint_position", "suspension_range"):
+            assert limit.ratio <= TOLERANCES["ratio"], limit.name
 
 
 def test_retimed_plan_is_certified_verified_and_faster(two_link) -> None:
@@ -103,7 +112,7 @@ def test_certificate_agrees_with_sample_plan_and_rig_schedule(two_link) -> None:
     setup, fixed, _, kernel = two_link
     plan = retime(setup, JointPath.from_plan(fixed, setup.robot), RetimeSettings(gridpoints=60), kernel).plan
     certificate = certify(setup, kernel, plan, path_limits(setup, RetimeSettings()))
-    limits = {l.name: l for l in certificate.limits}
+    limits = {limit.name: limit for limit in certificate.limits}
     schedule = plan_rig_schedule(setup, plan)
     samples = sample_plan(plan, setup.robot, schedule.t)
     assert abs(np.abs(samples.tau).max() - abs(limits["dd_torque"].worst)) < TOLERANCES["twin_torque_Nm"]
