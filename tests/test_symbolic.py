@@ -9,6 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from dynamics.params import RigParams
+from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
+from dynamics.suspension import suspension_arms
 from dynamics.symbolic import FrameNotFoundError, SymbolicModel, UnsupportedJointError, compile_function
 
 TOLERANCE = 1e-9
@@ -94,6 +97,11 @@ MODEL_BUILDERS = {
     "sample_manipulator": pin.buildSampleModelManipulator,
     "planar_two_link": build_planar_two_link,
     "unbounded_chain": build_unbounded_chain,
+    "spacebed_space_robot": lambda: space_robot().model,
+    "spacebed_fixed_base_robot": lambda: fixed_base_robot().model,
+    "spacebed_single_arm": lambda: single_arm().model,
+    "spacebed_two_link_arm": lambda: two_link_arm().model,
+    "spacebed_suspension_arm": lambda: suspension_arms(RigParams())["left"].model,
 }
 
 
