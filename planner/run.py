@@ -28,11 +28,15 @@ SAMPLES_PER_RIG_PERIOD = 10
 
 
 def check_out_dir(out: Path, force: bool) -> None:
-    """Refuse to overwrite an existing folder without ``force``."""
+    """Refuse to overwrite an existing folder without ``force``; create missing parents."""
     if out.exists() and not force:
         raise InputError(f"--out {out}: folder exists; pass --force to replace it")
-    if not out.parent.exists():
-        raise InputError(f"--out {out}: parent folder {out.parent} does not exist")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputError(f"--out {out}: cannot create its parent folder: {error}") from error
 
 
 def report_dict(setup: Setup, plan: Plan, status: PlanStatus, limits: tuple[LimitReport, ...],
