@@ -42,7 +42,7 @@ def _plots(run_dir: Path) -> list[Path]:
 def _plan(args: argparse.Namespace) -> int:
     from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
     from planner.problem import load_scenario
-    from planner.run import check_out_dir, report_dict, write_run
+    from planner.run import check_out_dir, load_plan, report_dict, write_run
     from planner.verify import verify
 
     out = Path(args.out)
@@ -55,7 +55,11 @@ def _plan(args: argparse.Namespace) -> int:
     ocp = build_ocp(setup)
     _progress(2, total, f"OCP built in {ocp.build_time_s:.2f} s: {scenario.knots} knots, {ocp.n_variables} "
                         f"variables, {ocp.n_constraints} constraints")
-    plan = ocp.solve()
+    warm = load_plan(Path(args.warm_start))[1] if args.warm_start else None
+    if warm is not None and warm.decision.size != ocp.n_variables:
+        raise InputError(f"--warm-start {args.warm_start}: its plan has {warm.decision.size} decision variables, "
+                         f"this problem {ocp.n_variables}: same robot, knots and duration mode needed")
+    plan = ocp.solve(warm_start=warm)
     _progress(3, total, f"IPOPT: {plan.solver.return_status}, {plan.solver.iterations} iterations, "
                         f"{plan.solver.solve_time_s:.2f} s; plan {plan.status.value}")
     if not plan.feasible:
@@ -172,6 +176,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--warm-start", metavar="RUN_DIR", help="start IPOPT from the solution of an earlier run")
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")

@@ -67,6 +67,8 @@ def _plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule) -> dict[str, n
         "wire_inclination": schedule.wire_inclination, "wire_names": np.array(schedule.wire_names),
         "suspension_joint_names": np.array(schedule.suspension_joint_names),
         "knot_t": plan.t_knots, "knot_q": plan.q_knots, "knot_v": plan.v_knots, "knot_a": plan.a_arm,
+        "ocp_decision": plan.decision,
+        **({"ocp_lam_x": plan.multipliers[0], "ocp_lam_g": plan.multipliers[1]} if plan.multipliers else {}),
     }
 
 
@@ -132,5 +134,6 @@ def load_plan(run_dir: Path) -> tuple[dict[str, object], Plan]:
                 solver=SolverStats(str(solver.get("name", "")), int(solver.get("iterations", 0)),
                                    float(solver.get("solve_time_s", 0.0)), float(solver.get("build_time_s", 0.0)),
                                    str(solver.get("return_status", ""))),
-                decision=np.zeros(0))
+                decision=data["ocp_decision"] if "ocp_decision" in data.files else np.zeros(0),
+                multipliers=((data["ocp_lam_x"], data["ocp_lam_g"]) if "ocp_lam_x" in data.files else None))
     return report, plan

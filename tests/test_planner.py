@@ -148,3 +148,13 @@ def test_a_warm_start_converges_in_fewer_iterations():
     warm = ocp.solve(warm_start=cold)
     assert cold.feasible and warm.feasible
     assert warm.solver.iterations < cold.solver.iterations
+
+
+def test_a_run_warm_starts_the_next(runs, tmp_path):
+    _, folder = runs["single-arm-reach"]
+    report = json.loads((folder / "report.json").read_text())
+    again = tmp_path / "again"
+    assert main(["plan", "single-arm-reach", "--out", str(again), "--no-plots", "--warm-start", str(folder),
+                 "--set", "goal.left.position=[1.61, 0.45, 0.95]"]) == 0
+    warm = json.loads((again / "report.json").read_text())
+    assert warm["solver"]["iterations"] < report["solver"]["iterations"]

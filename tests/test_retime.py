@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.cli import main
 from planner.errors import InputError
 from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
 from planner.plan import PlanStatus, worst_of
@@ -148,9 +149,15 @@ def test_bad_waypoints_are_input_errors_naming_the_index(tmp_path: Path, waypoin
     with pytest.raises(InputError, match=r"waypoints\[1\]") as error:
         run_retime(source, tmp_path / "out", force=False)
     assert words in str(error.value)
-    try:
-        from planner.cli import main
-        code = main(["retime", str(source), "--out", str(tmp_path / "out2")])
-    except SystemExit:  # the retime command is not wired into the CLI yet
-        return
-    assert code == 2
+    assert main(["retime", str(source), "--out", str(tmp_path / "out2")]) == 2
+    assert not (tmp_path / "out2").exists()
+
+
+def test_a_planned_run_folder_retimes_through_the_cli(tmp_path: Path) -> None:
+    planned, retimed = tmp_path / "planned", tmp_path / "retimed"
+    assert main(["plan", "two-link-point-to-point", "--out", str(planned), "--no-plots"]) == 0
+    assert main(["retime", str(planned), "--out", str(retimed), "--no-plots"]) == 0
+    before = json.loads((planned / "report.json").read_text())
+    after = json.loads((retimed / "report.json").read_text())
+    assert after["status"] == "ok" and after["duration_s"] <= before["duration_s"]
+    assert all(limit["ok"] for limit in after["limits"].values())
