@@ -48,6 +48,10 @@ MIN_TIME_REGULARIZATION = 1e-3
 """Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
 small enough that T decides, large enough to keep the optimum unique."""
 
+HESSIAN_KERNEL_OPT = "-O0"
+"""gcc optimisation of the Hessian kernels (~400k SX nodes for the dual-arm base step):
+-O0 compiles in 18 s and evaluates in 1.5 ms, -O1 takes 80 s for 0.6 ms (measured, 2 cores)."""
+
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                       "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
                       "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_strategy": "monotone"}
@@ -170,7 +174,8 @@ def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:
     """``fun`` compiled to C with its Jacobian (and Hessian), cached on disk by a hash
     of the code; ``fun`` itself where no C compiler is available."""
     try:
-        return compile_function(fun, with_jacobian=True, with_hessian=hessian)
+        return compile_function(fun, opt=HESSIAN_KERNEL_OPT if hessian else "-O1", with_jacobian=True,
+                                with_hessian=hessian)
     except RuntimeError:
         return fun
 
