@@ -81,15 +81,19 @@ class OCPSettings:
     max_iterations: int = 500
     """IPOPT iteration cap.
 
-    hessian_approximation: "gauss-newton" (default: 2 JᵀJ of the least-squares
+    hessian_approximation: "auto" (default: "limited-memory" for minimum time,
+    "gauss-newton" otherwise), "gauss-newton" (2 JᵀJ of the least-squares
     objective plus the exact curvature of the nonlinear equalities, the base's SE(3)
     integration and the end-effector goals, from compiled Hessian kernels; the
     inequalities' curvature is left out), "limited-memory" (L-BFGS) or "exact".
     Measured on a 2-core machine for the dual-arm reach at N = 40: exact 5.6 s an
     iteration (95 s); L-BFGS 45 iterations, 4.6 s; Gauss-Newton without the
     equality curvature 36 iterations, 3.8 s (and 400+ for a 1 cm target shift);
-    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations."""
-    hessian_approximation: str = "gauss-newton"
+    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations.  Minimum time
+    makes the limits active, whose curvature Gauss-Newton leaves out: the dual-arm
+    minimum-time reach took 64 iterations (6.5 s) and failed a 1 cm shift, L-BFGS
+    42 (1.7 s) and 34 (1.5 s)."""
+    hessian_approximation: str = "auto"
     compile_kernels: bool = True
 
 
@@ -241,8 +245,13 @@ class OCP:
             equalities.append(expr)
 
         q_arm = Q[arm_q.tolist(), :]
-        equalities.append(ca.vec(q_arm[:, 1:] - q_arm[:, :-1] - h * V[:, :-1] - h**2 / 2 * A))
-        equalities.append(ca.vec(V[:, 1:] - V[:, :-1] - h * A))
+        kinematics = [ca.vec(q_arm[:, 1:] - q_arm[:, :-1] - h * V[:, :-1] - h**2 / 2 * A),
+                      ca.vec(V[:, 1:] - V[:, :-1] - h * A)]
+        for rows in kinematics:  # linear for a fixed duration, bilinear in T for minimum time
+            if s.duration_s is None:
+                curved(rows, lambda lam, rows=rows: ca.dot(lam, rows))
+            else:
+                equalities.append(rows)
         id_start = self.kernels.inverse_dynamics.map(N)
         tau0, v_full0, _ = id_start(Q[:, :-1], V[:, :-1], A)
         tau1, v_full1, _ = id_start(Q[:, 1:], V[:, 1:], A)
@@ -316,12 +325,19 @@ class OCP:
                    "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
                    **self._hessian_options(x, targets, g)}
         self.solver = ca.nlpsol("ocp", "ipopt", self.nlp, {**options, "ipopt.mu_strategy": "adaptive"})
-        self.warm_solver = ca.nlpsol("ocp_warm", "ipopt", self.nlp, {**options, **WARM_START_OPTIONS})
+        quasi_newton = options.get("ipopt.hessian_approximation") == "limited-memory"
+        # L-BFGS restarts its curvature memory: IPOPT's warm-start mode then costs more iterations
+        # than a primal start (dual-arm minimum time, 1 cm shift: 97 against 56; cold 34), so
+        # only x0 is passed.
+        self.warm_solver = None if quasi_newton else ca.nlpsol("ocp_warm", "ipopt", self.nlp,
+                                                               {**options, **WARM_START_OPTIONS})
 
     def _hessian_options(self, x: ca.MX, targets: ca.MX, g: ca.MX) -> dict[str, object]:
         """IPOPT's Hessian: Gauss-Newton (2 JᵀJ of the least-squares objective, the
         constraints' curvature left out), L-BFGS, or CasADi's exact Hessian."""
         choice = self.settings.hessian_approximation
+        if choice == "auto":
+            choice = "limited-memory" if self.settings.duration_s is None else "gauss-newton"
         if choice == "limited-memory":
             return {"ipopt.hessian_approximation": "limited-memory"}
         if choice == "exact":
@@ -413,7 +429,7 @@ class OCP:
         solver = self.solver
         if warm_start is not None and warm_start.decision.size == self.x0.size:
             args["x0"] = warm_start.decision
-            if warm_start.multipliers is not None:
+            if warm_start.multipliers is not None and self.warm_solver is not None:
                 args["lam_x0"], args["lam_g0"] = warm_start.multipliers
                 solver = self.warm_solver
         started = time.perf_counter()
