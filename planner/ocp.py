@@ -49,8 +49,9 @@ MIN_TIME_REGULARIZATION = 1e-3
 small enough that T decides, large enough to keep the optimum unique."""
 
 HESSIAN_KERNEL_OPT = "-O0"
-"""gcc optimisation of the Hessian kernels (~400k SX nodes for the dual-arm base step):
--O0 compiles in 18 s and evaluates in 1.5 ms, -O1 takes 80 s for 0.6 ms (measured, 2 cores)."""
+"""gcc optimisation of the Hessian kernels (~255k SX nodes for the dual-arm base step):
+-O0 compiles in about 10 s; -O1 took 80 s on its 400k-node predecessor for a 2.5x faster
+evaluation that the solve time does not need (measured, 2 cores)."""
 
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                       "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
@@ -89,7 +90,8 @@ class OCPSettings:
     Measured on a 2-core machine for the dual-arm reach at N = 40: exact 5.6 s an
     iteration (95 s); L-BFGS 45 iterations, 4.6 s; Gauss-Newton without the
     equality curvature 36 iterations, 3.8 s (and 400+ for a 1 cm target shift);
-    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations.  Minimum time
+    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations (N = 20: 12
+    iterations, 0.8 s; warm re-solve after a 1 cm target shift 4, 0.27 s).  Minimum time
     makes the limits active, whose curvature Gauss-Newton leaves out: the dual-arm
     minimum-time reach took 64 iterations (6.5 s) and failed a 1 cm shift, L-BFGS
     42 (1.7 s) and 34 (1.5 s)."""
@@ -139,15 +141,17 @@ class _Kernels:
         self.rig = build(self._rig_function(q, v_arm, a_arm, v, a, qdot, arms, rig))
 
     def _base_curvature(self, base_velocity: ca.Function, compile_kernels: bool) -> ca.Function:
-        """``λᵀ`` (7,) times the base rows of one trapezoidal SE(3) step, compiled with its
-        Hessian: the curvature the Gauss-Newton Hessian must keep for a floating base."""
+        """Hessian of ``λᵀ`` (7,) times the base rows of one trapezoidal SE(3) step with
+        respect to ``z = (q0, v0, q1, v1)``, shape (len z, len z): the curvature the
+        Gauss-Newton Hessian must keep for a floating base."""
         nq, n = self.sym.nq, len(self.robot.arm_joint_names)
         q0, q1 = ca.SX.sym("q0", nq), ca.SX.sym("q1", nq)
         v0, v1 = ca.SX.sym("v0", n), ca.SX.sym("v1", n)
         h, lam = ca.SX.sym("h"), ca.SX.sym("lam", 7)
         step = ca.vertcat(h * (base_velocity(q0, v0) + base_velocity(q1, v1)) / 2, ca.SX.zeros(n))
         residual = q1[:7] - self.sym.integrate()(q0, step)[:7]
-        fun = ca.Function("base_curvature", [q0, v0, q1, v1, h, lam], [ca.dot(lam, residual)])
+        hessian = ca.hessian(ca.dot(lam, residual), ca.vertcat(q0, v0, q1, v1))[0]
+        fun = ca.Function("base_curvature", [q0, v0, q1, v1, h, lam], [ca.densify(hessian)])
         return _compiled(fun, hessian=True) if compile_kernels else fun
 
     def _rig_function(self, q, v_arm, a_arm, v, a, qdot, arms, rig) -> ca.Function:
@@ -175,11 +179,11 @@ class _Kernels:
 
 
 def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:
-    """``fun`` compiled to C with its Jacobian (and Hessian), cached on disk by a hash
-    of the code; ``fun`` itself where no C compiler is available."""
+    """``fun`` compiled to C (with its Jacobian, unless it is itself a ``hessian``
+    kernel), cached on disk by a hash of the code; ``fun`` itself where no C compiler
+    is available."""
     try:
-        return compile_function(fun, opt=HESSIAN_KERNEL_OPT if hessian else "-O1", with_jacobian=True,
-                                with_hessian=hessian)
+        return compile_function(fun, opt=HESSIAN_KERNEL_OPT if hessian else "-O1", with_jacobian=not hessian)
     except RuntimeError:
         return fun
 
@@ -236,12 +240,13 @@ class OCP:
         self._shapes = (nq, n, N)
         constraints: list[_Constraint] = []
         equalities: list[ca.MX] = []
-        self._curved: list[tuple[int, int, Callable[[ca.MX], ca.MX]]] = []
+        self._curved: list[tuple[int, int, Callable[[ca.MX, ca.MX], ca.MX]]] = []
 
-        def curved(expr: ca.MX, weighted: Callable[[ca.MX], ca.MX]) -> None:
-            """An equality whose curvature the Gauss-Newton Hessian keeps: ``weighted(λ)``
-            is ``λᵀ expr`` through twice-differentiable functions."""
-            self._curved.append((sum(e.numel() for e in equalities), expr.numel(), weighted))
+        def curved(expr: ca.MX, hessian: Callable[[ca.MX, ca.MX], ca.MX] | None = None) -> None:
+            """An equality whose curvature the Gauss-Newton Hessian keeps: ``hessian(λ, x)``
+            is the Hessian of ``λᵀ expr`` (default: CasADi's, for cheap expressions)."""
+            term = hessian or (lambda lam, x: ca.hessian(ca.dot(lam, expr), x)[0])
+            self._curved.append((sum(e.numel() for e in equalities), expr.numel(), term))
             equalities.append(expr)
 
         q_arm = Q[arm_q.tolist(), :]
@@ -249,7 +254,7 @@ class OCP:
                       ca.vec(V[:, 1:] - V[:, :-1] - h * A)]
         for rows in kinematics:  # linear for a fixed duration, bilinear in T for minimum time
             if s.duration_s is None:
-                curved(rows, lambda lam, rows=rows: ca.dot(lam, rows))
+                curved(rows)
             else:
                 equalities.append(rows)
         id_start = self.kernels.inverse_dynamics.map(N)
@@ -258,10 +263,8 @@ class OCP:
         if robot.floating:
             integrate = self.kernels.sym.integrate().map(N)
             step = ca.vertcat(h * (v_full0[:6, :] + v_full1[:6, :]) / 2, ca.MX.zeros(n, N))
-            curvature = self.kernels.base_curvature.map(N)
             curved(ca.vec(Q[:7, 1:] - integrate(Q[:, :-1], step)[:7, :]),
-                   lambda lam: ca.sum2(curvature(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], ca.repmat(h, 1, N),
-                                                 ca.reshape(lam, 7, N))))
+                   lambda lam, x: self._base_hessian(Q, V, h, lam, x))
         equalities.append(Q[:, 0] - self.start_q)
         equalities.append(V[:, 0])
         equalities.append(V[:, -1])
@@ -276,7 +279,7 @@ class OCP:
         for i, frame in enumerate(self.goal.positions):
             offset = len(self.goal.joints) + 3 * i
             reach = self.kernels.sym.frame_position(frame)(Q[:, -1]) - targets[offset:offset + 3]
-            curved(reach, lambda lam, reach=reach: ca.dot(lam, reach))
+            curved(reach)
 
         names = list(robot.arm_joint_names)
         limit = model.effortLimit[robot.arm_v_indices] * s.torque_scale - s.gravity_margin_Nm
@@ -349,12 +352,29 @@ class OCP:
         jac = ca.jacobian(self._residual, x)
         scale = MIN_TIME_REGULARIZATION if self.settings.duration_s is None else 1.0
         hessian = 2 * scale * lam_f * ca.mtimes(jac.T, jac)
-        if self._curved:
-            weighted = sum(term(lam_g[offset:offset + rows]) for offset, rows, term in self._curved)
-            hessian = hessian + ca.hessian(weighted, x)[0]
+        for offset, rows, term in self._curved:
+            hessian = hessian + term(lam_g[offset:offset + rows], x)
         hessian = ca.triu(hessian)
         return {"hess_lag": ca.Function("nlp_hess_l", [x, targets, lam_f, lam_g], [hessian],
                                         ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])}
+
+    def _base_hessian(self, Q: ca.MX, V: ca.MX, h: ca.MX, lam: ca.MX, x: ca.MX) -> ca.MX:
+        """Hessian (nx, nx) of ``λᵀ`` base-integration rows: the per-interval blocks of the
+        compiled kernel, scattered onto the knots' (q, v) by a constant selection matrix."""
+        nq, n, N = self._shapes
+        blocks = self.kernels.base_curvature.map(N)(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], ca.repmat(h, 1, N),
+                                                    ca.reshape(lam, 7, N))
+        z = 2 * (nq + n)
+        v_offset = nq * (N + 1)
+        rows, cols = [], []
+        for k in range(N):
+            indices = np.concatenate([k * nq + np.arange(nq), v_offset + k * n + np.arange(n),
+                                      (k + 1) * nq + np.arange(nq), v_offset + (k + 1) * n + np.arange(n)])
+            rows.extend(k * z + np.arange(z))
+            cols.extend(indices)
+        selection = ca.DM(ca.Sparsity.triplet(N * z, x.numel(), rows, cols), 1.0)
+        diagonal = ca.diagcat(*ca.horzsplit(blocks, z))
+        return ca.mtimes(selection.T, ca.mtimes(diagonal, selection))
 
     def _rig_constraints(self, Q: ca.MX, V: ca.MX, A: ca.MX) -> list[_Constraint]:
         rig, robot = self.rig, self.robot
