@@ -155,27 +155,37 @@ class _Kernels:
         return _compiled(fun, hessian=True) if compile_kernels else fun
 
     def _rig_function(self, q, v_arm, a_arm, v, a, qdot, arms, rig) -> ca.Function:
-        gimbals = [self.sym.frame_position(f)(q) for f in self.robot.gimbal_frames]
-        g = ca.horzcat(*gimbals)
-        g_dot = ca.jtimes(g, q, qdot)
-        g_ddot = ca.jtimes(g_dot, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
-        s, s_dot, s_ddot, force = [], [], [], []
-        for i, arm in enumerate(arms):
-            joints = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
-            rate = ca.jtimes(joints, q, qdot)
-            accel = ca.jtimes(rate, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
-            s += [joints]
-            s_dot += [rate]
-            s_ddot += [accel]
-            force += [SymbolicModel(arm.model).rnea()(joints, rate, accel)]
+        g, g_dot, g_ddot, s, s_dot, s_ddot, force = rig_kinematics(self.sym, self.robot, arms, q, v_arm, a_arm,
+                                                                   qdot)
         horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
         inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
         return ca.Function(
-            "rig", [q, v_arm, a_arm],
-            [ca.vertcat(*s), ca.vertcat(*s_dot), ca.vertcat(*s_ddot), ca.vertcat(*force),
-             g[2, :].T, inclination.T, g_ddot[2, :].T],
+            "rig", [q, v_arm, a_arm], [s, s_dot, s_ddot, force, g[2, :].T, inclination.T, g_ddot[2, :].T],
             ["q", "v_arm", "a_arm"],
             ["s", "s_dot", "s_ddot", "s_force", "gimbal_z", "inclination", "gimbal_z_ddot"])
+
+
+def rig_kinematics(sym: SymbolicModel, robot: RobotModel, arms: tuple[SuspensionArm, ...], q: ca.SX,
+                   v_arm: ca.SX, a_arm: ca.SX, qdot: ca.SX) -> tuple[ca.SX, ...]:
+    """The rig along a motion, symbolically: gimbal positions ``g`` (3, nw) in W and
+    their rates and accelerations (directional derivatives along ``qdot`` and
+    ``a_arm``), the suspension joints that keep the wires vertical (closed-form IK),
+    their rates, accelerations and actuator efforts (suspension-arm RNEA), (4·ns,) each."""
+    g = ca.horzcat(*[sym.frame_position(f)(q) for f in robot.gimbal_frames])
+    state, rate_of_state = ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm)
+    g_dot = ca.jtimes(g, q, qdot)
+    g_ddot = ca.jtimes(g_dot, state, rate_of_state)
+    joints, rates, accelerations, efforts = [], [], [], []
+    for i, arm in enumerate(arms):
+        s = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
+        s_dot = ca.jtimes(s, q, qdot)
+        s_ddot = ca.jtimes(s_dot, state, rate_of_state)
+        joints.append(s)
+        rates.append(s_dot)
+        accelerations.append(s_ddot)
+        efforts.append(SymbolicModel(arm.model).rnea()(s, s_dot, s_ddot))
+    return (g, g_dot, g_ddot, ca.vertcat(*joints), ca.vertcat(*rates), ca.vertcat(*accelerations),
+            ca.vertcat(*efforts))
 
 
 def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:

@@ -61,7 +61,7 @@ from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionReachError
 from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
 from planner.errors import InputError
-from planner.ocp import GIMBAL_CLEARANCE_M, tension_overshoot
+from planner.ocp import GIMBAL_CLEARANCE_M, rig_kinematics, tension_overshoot
 from planner.pipeline import Setup
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
 from planner.trajectory import zero_momentum_inverse_dynamics
@@ -200,20 +200,9 @@ class PathKernel:
             v_base, v, a = ca.SX(0, 1), v_arm, a_arm
             tau = sym.rnea()(q, v, a)
             qdot = v
-        g = ca.horzcat(*[sym.frame_position(f)(q) for f in robot.gimbal_frames])
-        g_dot = ca.jtimes(g, q, qdot)
-        g_ddot = ca.jtimes(g_dot, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
-        sigma, sigma_dot, sigma_ddot, force = [], [], [], []
-        for i, arm in enumerate(arms):
-            joints = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
-            rate = ca.jtimes(joints, q, qdot)
-            accel = ca.jtimes(rate, ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm))
-            sigma.append(joints)
-            sigma_dot.append(rate)
-            sigma_ddot.append(accel)
-            force.append(SymbolicModel(arm.model).rnea()(joints, rate, accel))
-        outputs = [tau, v_base, ca.vec(g), ca.vec(g_dot), ca.vec(g_ddot), ca.vertcat(*sigma),
-                   ca.vertcat(*sigma_dot), ca.vertcat(*sigma_ddot), ca.vertcat(*force)]
+        g, g_dot, g_ddot, sigma, sigma_dot, sigma_ddot, force = rig_kinematics(sym, robot, arms, q, v_arm, a_arm,
+                                                                               qdot)
+        outputs = [tau, v_base, ca.vec(g), ca.vec(g_dot), ca.vec(g_ddot), sigma, sigma_dot, sigma_ddot, force]
         fun = ca.Function("retime_path_kernel", [q, v_arm, a_arm], outputs, ["q", "v_arm", "a_arm"],
                           list(KERNEL_OUTPUTS))
         try:
