@@ -305,6 +305,16 @@ def _momentum_and_energy(dyn: _Dynamics, q: np.ndarray, v: np.ndarray) -> tuple[
     return np.concatenate([h.linear, h.angular]), float(energy)
 
 
+def _advance(robot: RobotModel, rate: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray,
+             dt: float) -> tuple[np.ndarray, str]:
+    """One RK4 step with the base quaternion renormalised; a non-empty message if the
+    state became non-finite."""
+    x = _rk4_step(rate, t, x, dt)
+    _normalise_base(robot, x)
+    failure = "" if np.all(np.isfinite(x)) else f"state became non-finite at t = {t + dt:.4f} s"
+    return x, failure
+
+
 def _rk4_step(rate: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, dt: float) -> np.ndarray:
     k1 = rate(t, x)
     k2 = rate(t + dt / 2, x + dt / 2 * k1)
@@ -355,10 +365,9 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
         recorder.record(k, t, x[:nq], x[nq:], held_tau)
         if k == grid.size - 1:
             break
-        x = _rk4_step(rate, t, x, dt)
-        _normalise_base(robot, x)
-        if not np.all(np.isfinite(x)):
-            status, message = -1, f"state became non-finite at t = {grid[k + 1]:.4f} s"
+        x, failure = _advance(robot, rate, t, x, dt)
+        if failure:
+            status, message = -1, failure
             break
     return recorder.result(status, message, robot)
 
@@ -617,10 +626,9 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
         recorder.record(k, t, x[:nq], x[nq:nq + nv], held_tau, **row)
         if k == grid.size - 1:
             break
-        x = _rk4_step(rate, t, x, dt)
-        _normalise_base(robot, x)
-        if not np.all(np.isfinite(x)):
-            status, message = -1, f"state became non-finite at t = {grid[k + 1]:.4f} s"
+        x, failure = _advance(robot, rate, t, x, dt)
+        if failure:
+            status, message = -1, failure
             break
     result = recorder.result(status, message, robot)
     events = _rig_events(result, rig, susp, robot.gimbal_frames)
