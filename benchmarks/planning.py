@@ -6,10 +6,11 @@ process, so ``ru_maxrss`` is that scenario's peak):
 - build: the first build in the process (generates the C kernels and loads them from
   the disk cache ``$SPACEBED_CACHE`` or ``~/.cache/spacebed``, compiling on a miss),
   and a second build of the same problem (kernels cached on disk, process warm);
-- cold solve: IPOPT from the minimum-jerk guess;
+- cold solve from the minimum-jerk guess;
 - warm re-solve of the same problem from the cold plan, and of the problem with the
   target shifted (1 cm along x for position goals, 0.01 rad on the first joint for
   joint goals) from the cold plan;
+- every solve timed ``REPEATS`` times, the median reported (wall time of ``OCP.solve``);
 - knots, variables, constraints, iterations, peak RSS.
 
 With ``--fresh-cache`` one scenario is also built once with ``SPACEBED_CACHE`` pointing
@@ -36,6 +37,7 @@ TARGET_COLD_S = 1.0
 TARGET_WARM_S = 0.1
 SHIFT_M = 0.01
 SHIFT_RAD = 0.01
+REPEATS = 5
 
 
 def _shift_overrides(scenario: Any) -> list[str]:
@@ -109,13 +111,18 @@ def _timed_build(scenario: Any) -> tuple[Any, str, float]:
 
 
 def _solve(ocp: Any, warm: Any = None) -> tuple[Any, float]:
-    started = time.perf_counter()
-    plan = ocp.solve(warm_start=warm) if warm is not None else ocp.solve()
-    return plan, time.perf_counter() - started
+    """The plan and the median wall time of ``REPEATS`` identical solves."""
+    times = []
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        plan = ocp.solve(warm_start=warm) if warm is not None else ocp.solve()
+        times.append(time.perf_counter() - started)
+    return plan, float(np.median(times))
 
 
 def _plan_row(plan: Any, wall: float) -> dict[str, Any]:
-    return {"wall_s": wall, "ipopt_s": plan.solver.solve_time_s, "iterations": plan.solver.iterations,
+    return {"wall_s": wall, "solver": plan.solver.name, "solver_s": plan.solver.solve_time_s,
+            "iterations": plan.solver.iterations,
             "status": plan.status.name, "return_status": plan.solver.return_status}
 
 
@@ -188,7 +195,7 @@ def table(result: dict[str, Any]) -> str:
     head = (f"{'scenario':<26} {'knots':>5} {'vars':>6} {'cons':>6} {'build1 s':>8} {'build2 s':>8} "
             f"{'cold s':>7} {'it':>4} {'warm= s':>7} {'it':>4} {'warm+ s':>7} {'it':>4} "
             f"{'cold+ s':>7} {'it':>4} "
-            f"{'RSS MiB':>7}  status")
+            f"{'RSS MiB':>7}  {'solver':<7} status")
     lines = [head, "-" * len(head)]
     for r in result["rows"]:
         if "error" in r:
@@ -205,11 +212,12 @@ def table(result: dict[str, Any]) -> str:
             f"{r['warm_same']['wall_s']:>7.2f} {r['warm_same']['iterations']:>4} "
             f"{r['warm_shifted']['wall_s']:>7.2f} {r['warm_shifted']['iterations']:>4} "
             f"{r['cold_shifted']['wall_s']:>7.2f} {r['cold_shifted']['iterations']:>4} "
-            f"{r['peak_rss_mib']:>7.0f}  {status}")
+            f"{r['peak_rss_mib']:>7.0f}  {r['cold'].get('solver', ''):<7} {status}")
     lines.append("build1: first build in a fresh process (disk-cached C kernels); "
                  "build2: same problem again; "
                  "warm=: same problem from the cold plan; warm+/cold+: target shifted "
-                 f"({SHIFT_M * 100:g} cm / {SHIFT_RAD:g} rad) from the cold plan / from the guess")
+                 f"({SHIFT_M * 100:g} cm / {SHIFT_RAD:g} rad) from the cold plan / from the guess; "
+                 f"solve times: median of {REPEATS}")
     built_by = {r.get("built_by") for r in result["rows"] if "built_by" in r}
     lines.append(f"OCP built by: {', '.join(sorted(built_by))}")
     fresh = result.get("fresh_cache_build")

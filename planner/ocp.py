@@ -1,27 +1,42 @@
-"""The optimal-control problem: build the NLP on the symbolic twin, solve it with IPOPT.
+"""The optimal-control problem: a stage-wise NLP on the symbolic twin, solved by fatrop or IPOPT.
 
 Transcription (:class:`ConstantAccelerationCollocation`): inverse-dynamics
-collocation with piecewise-constant arm accelerations.  Knot variables are the
-arm joint angles and rates (and, for a free-floating robot, the base pose); per
-interval one constant acceleration ``a_k``.  The arm kinematics between knots
-are then exact and linear (``q+ = q + h v + h²/2 a``, ``v+ = v + h a``), and the
-dynamics enter only through the torques ``τ = ID(q, v, a)`` evaluated at both ends
-of every interval, where they are bounded.  For a free-floating base the
-inverse dynamics are the arm rows of the 0 g equations with the base
-acceleration from the base rows (zero external force on the base), and the base
-velocity from zero momentum; the base pose is integrated with the trapezoid
-rule on SE(3).  We chose this over multiple shooting of ABA by measurement
-(DESIGN.md §3: shooting needs Hessians of an RK4-of-ABA step, ~5 ms an interval;
-here the only nonlinear constraints are cheap inverse dynamics and rig
-kinematics, and the kinematic constraints are linear, which IPOPT converges
-on in few iterations from a minimum-jerk guess).
+collocation with piecewise-constant arm accelerations, laid out as an optimal
+control problem in stages.  Stage ``k`` holds the state ``x_k = (q_k, v_k, p_k)``
+(configuration, arm rates, and ``p_k = a_{k-1}``, the acceleration of the interval
+that ends at knot k) and the control ``a_k``.  The dynamics are explicit:
 
-Rig constraints come from the closed-form suspension IK inside the CasADi graph
-(suspension joints, their rates and accelerations by directional derivatives,
-their actuator forces by the suspension arms' RNEA), the verticality the
-servos' lag would give and the tension ripple of the tension-servo model.
+- arm joints exactly, ``q+ = q + h v + h²/2 a``, ``v+ = v + h a``, ``p+ = a``;
+- a free-floating base by the trapezoid rule on SE(3) of the zero-momentum base
+  velocity, which depends on the arm joints and rates only (so the step is explicit).
+
+The DD torques are the 0 g inverse dynamics at both ends of every interval:
+``(q_k, v_k, a_k)`` at its start and ``(q_k+1, v_k+1, p_k+1)`` at its end, so every
+constraint of stage k depends on stage k's variables only.  The rig constraints
+(suspension joints by the closed-form IK inside the graph, their rates,
+accelerations and actuator efforts, gimbal clearance, the inclination the servos'
+lag gives, the tension of the tension-loop model) sit at the same points.
 Every constraint has a name and a unit; :meth:`OCP.limit_reports` speaks of them
 by those names.
+
+Derivatives: the Jacobian of the constraints is assembled from the compiled
+per-point Jacobians, stage by stage; the Hessian of the Lagrangian is
+Gauss-Newton (2 JᵀJ of the least-squares objective) plus the exact curvature of
+the end-effector goals.  Solver: fatrop (Riccati-based interior point for this
+stage structure; its functions are one compiled library per problem) for a fixed
+duration, IPOPT (L-BFGS) for minimum time, and IPOPT as the fallback when fatrop
+does not converge.  Why, measured on a 2-core machine for ``dual-arm-reach``
+(20 knots):
+
+- IPOPT on the earlier layout (knot variables, implicit trapezoid, exact
+  base-integration curvature): 12 iterations, 0.8 s cold; warm re-solve after a
+  1 cm target shift 4 iterations, 0.3 s, of which MUMPS took 22 ms an iteration
+  and its symbolic factorisation 20 ms a solve.
+- This layout with IPOPT: 13 iterations, 0.85 s cold; 5, 0.27 s warm.
+- This layout with fatrop: 13 iterations, 0.35 s cold; 7, 0.18 s warm, of
+  which fatrop's own linear algebra is about 3 ms an iteration.
+- Keeping the exact curvature of the base step in fatrop's Hessian made it
+  indefinite: 32 iterations cold, 16 warm.
 """
 
 from __future__ import annotations
@@ -32,14 +47,17 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
+from dynamics.symbolic import compiled_bundle
 from dynamics.wires import constant_tensions
+from planner.ocp_kernels import PointKernels, rig_kinematics
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
+
+__all__ = ["GIMBAL_CLEARANCE_M", "OCP", "ConstantAccelerationCollocation", "Goal", "OCPSettings",
+           "rig_kinematics", "tension_overshoot"]
 
 GIMBAL_CLEARANCE_M = 0.10
 """Least height of a suspension point above its gimbal, m; assumed (wire, gimbal and sensor)."""
@@ -48,24 +66,31 @@ MIN_TIME_REGULARIZATION = 1e-3
 """Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
 small enough that T decides, large enough to keep the optimum unique."""
 
-HESSIAN_KERNEL_OPT = "-O0"
-"""gcc optimisation of the Hessian kernels (~255k SX nodes for the dual-arm base step):
--O0 compiles in about 10 s; -O1 took 80 s on its 400k-node predecessor for a 2.5x faster
-evaluation that the solve time does not need (measured, 2 cores)."""
-
-WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
-                      "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
-                      "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_strategy": "monotone"}
-"""IPOPT's warm-start mode for a re-solve from a previous primal-dual solution."""
-
 TORQUE_ENVELOPE = 0.98
 """Fraction of the torque bound imposed at the knots, keeping 2 % for the variation
 of the inverse dynamics between knots (checked on the 1 ms grid by verification)."""
 
+IPOPT_WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                            "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
+                            "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_strategy": "monotone"}
+"""IPOPT's warm-start mode for a re-solve from a previous primal-dual solution."""
+
+FATROP_TOLERANCE = 1e-6
+"""fatrop's overall NLP error at convergence (as IPOPT's ``tol``)."""
+
+FATROP_WARM_START_OPTIONS = {"mu_init": 1e-7, "bound_push": 1e-9, "tolerance": 1e-5}
+"""fatrop from a previous solution: it takes the primal point only, so the barrier
+starts small and the point is not pushed off its active bounds; a re-solve stops at
+an NLP error of 1e-5 (the end conditions are still checked to 1e-5 and every limit
+on the 1 ms grid by verification).  Measured for a 1 cm shift of the dual-arm
+targets: 5 iterations (7 at 1e-6), against 13 cold."""
+
+SOLVERS = ("auto", "fatrop", "ipopt")
+
 
 @dataclass(frozen=True)
 class OCPSettings:
-    """Limits and weights the OCP needs (filled from a scenario).
+    """Limits, weights and solver choice the OCP needs (filled from a scenario).
 
     Durations in s, torques in N·m, angles in rad, tensions in N.
     """
@@ -80,22 +105,15 @@ class OCPSettings:
     weight_base_attitude: float = 10.0
     weight_smoothness: float = 0.01
     max_iterations: int = 500
-    """IPOPT iteration cap.
-
-    hessian_approximation: "auto" (default: "limited-memory" for minimum time,
-    "gauss-newton" otherwise), "gauss-newton" (2 JᵀJ of the least-squares
-    objective plus the exact curvature of the nonlinear equalities, the base's SE(3)
-    integration and the end-effector goals, from compiled Hessian kernels; the
-    inequalities' curvature is left out), "limited-memory" (L-BFGS) or "exact".
-    Measured on a 2-core machine for the dual-arm reach at N = 40: exact 5.6 s an
-    iteration (95 s); L-BFGS 45 iterations, 4.6 s; Gauss-Newton without the
-    equality curvature 36 iterations, 3.8 s (and 400+ for a 1 cm target shift);
-    with it 12-14 iterations, 2.5 s, warm re-solve 3 iterations (N = 20: 12
-    iterations, 0.8 s; warm re-solve after a 1 cm target shift 4, 0.27 s).  Minimum time
-    makes the limits active, whose curvature Gauss-Newton leaves out: the dual-arm
-    minimum-time reach took 64 iterations (6.5 s) and failed a 1 cm shift, L-BFGS
-    42 (1.7 s) and 34 (1.5 s)."""
+    """Iteration cap of either solver."""
+    solver: str = "auto"
+    """"auto": fatrop for a fixed duration (IPOPT if fatrop does not converge), IPOPT
+    for minimum time; "fatrop"; "ipopt"."""
     hessian_approximation: str = "auto"
+    """"auto" (Gauss-Newton for a fixed duration, L-BFGS for minimum time),
+    "gauss-newton" or "limited-memory" (IPOPT only).  Minimum time makes limits
+    active, whose curvature Gauss-Newton leaves out: L-BFGS took 42 iterations
+    (1.7 s) on the dual-arm minimum-time reach, Gauss-Newton 64 (6.5 s)."""
     compile_kernels: bool = True
 
 
@@ -110,92 +128,55 @@ class Goal:
     """(knot index, arm-joint vector in rad) the path passes through."""
 
 
-class _Kernels:
-    """Symbolic per-knot functions of one robot in 0 g (built once per robot)."""
+class ConstantAccelerationCollocation:
+    """The transcription: stages (q, v, previous a | a), torques by inverse dynamics at
+    both ends of each interval.  Swappable: anything with
+    ``build(robot, arms, rig, settings, start_q, goal, guess_q)`` returning an OCP."""
 
-    def __init__(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams, compile_kernels: bool):
-        model0 = robot.model.copy()
-        model0.gravity = pin.Motion.Zero()
-        self.sym = SymbolicModel(model0)
-        self.robot = robot
-        nq, n = model0.nq, len(robot.arm_joint_names)
-        q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
-        if robot.floating:
-            mass = self.sym.crba()(q)
-            v_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ v_arm)
-            self.base_curvature = self._base_curvature(ca.Function("base_velocity", [q, v_arm], [v_base]),
-                                                       compile_kernels)
-            v = ca.vertcat(v_base, v_arm)
-            nle = self.sym.nonlinear_effects()(q, v)
-            a_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6])
-            a = ca.vertcat(a_base, a_arm)
-            tau = (mass @ a + nle)[6:]
-            qdot = configuration_rate(True, q, v)
-        else:
-            v, a = v_arm, a_arm
-            tau = self.sym.rnea()(q, v, a)
-            qdot = v
-        build = _compiled if compile_kernels else (lambda fun: fun)
-        self.inverse_dynamics = build(ca.Function("inverse_dynamics", [q, v_arm, a_arm], [tau, v, a],
-                                                      ["q", "v_arm", "a_arm"], ["tau", "v", "a"]))
-        self.rig = build(self._rig_function(q, v_arm, a_arm, v, a, qdot, arms, rig))
+    name = "constant-acceleration inverse-dynamics collocation (stage-wise)"
 
-    def _base_curvature(self, base_velocity: ca.Function, compile_kernels: bool) -> ca.Function:
-        """Hessian of ``λᵀ`` (7,) times the base rows of one trapezoidal SE(3) step with
-        respect to ``z = (q0, v0, q1, v1)``, shape (len z, len z): the curvature the
-        Gauss-Newton Hessian must keep for a floating base."""
-        nq, n = self.sym.nq, len(self.robot.arm_joint_names)
-        q0, q1 = ca.SX.sym("q0", nq), ca.SX.sym("q1", nq)
-        v0, v1 = ca.SX.sym("v0", n), ca.SX.sym("v1", n)
-        h, lam = ca.SX.sym("h"), ca.SX.sym("lam", 7)
-        step = ca.vertcat(h * (base_velocity(q0, v0) + base_velocity(q1, v1)) / 2, ca.SX.zeros(n))
-        residual = q1[:7] - self.sym.integrate()(q0, step)[:7]
-        hessian = ca.hessian(ca.dot(lam, residual), ca.vertcat(q0, v0, q1, v1))[0]
-        fun = ca.Function("base_curvature", [q0, v0, q1, v1, h, lam], [ca.densify(hessian)])
-        return _compiled(fun, hessian=True) if compile_kernels else fun
-
-    def _rig_function(self, q, v_arm, a_arm, v, a, qdot, arms, rig) -> ca.Function:
-        g, g_dot, g_ddot, s, s_dot, s_ddot, force = rig_kinematics(self.sym, self.robot, arms, q, v_arm, a_arm,
-                                                                   qdot)
-        horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
-        inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
-        return ca.Function(
-            "rig", [q, v_arm, a_arm], [s, s_dot, s_ddot, force, g[2, :].T, inclination.T, g_ddot[2, :].T],
-            ["q", "v_arm", "a_arm"],
-            ["s", "s_dot", "s_ddot", "s_force", "gimbal_z", "inclination", "gimbal_z_ddot"])
+    def build(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams, settings: OCPSettings,
+              start_q: np.ndarray, goal: Goal, guess_goal_q: np.ndarray) -> OCP:
+        return OCP(robot, arms, rig, settings, start_q, goal, guess_goal_q)
 
 
-def rig_kinematics(sym: SymbolicModel, robot: RobotModel, arms: tuple[SuspensionArm, ...], q: ca.SX,
-                   v_arm: ca.SX, a_arm: ca.SX, qdot: ca.SX) -> tuple[ca.SX, ...]:
-    """The rig along a motion, symbolically: gimbal positions ``g`` (3, nw) in W and
-    their rates and accelerations (directional derivatives along ``qdot`` and
-    ``a_arm``), the suspension joints that keep the wires vertical (closed-form IK),
-    their rates, accelerations and actuator efforts (suspension-arm RNEA), (4·ns,) each."""
-    g = ca.horzcat(*[sym.frame_position(f)(q) for f in robot.gimbal_frames])
-    state, rate_of_state = ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm)
-    g_dot = ca.jtimes(g, q, qdot)
-    g_ddot = ca.jtimes(g_dot, state, rate_of_state)
-    joints, rates, accelerations, efforts = [], [], [], []
-    for i, arm in enumerate(arms):
-        s = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
-        s_dot = ca.jtimes(s, q, qdot)
-        s_ddot = ca.jtimes(s_dot, state, rate_of_state)
-        joints.append(s)
-        rates.append(s_dot)
-        accelerations.append(s_ddot)
-        efforts.append(SymbolicModel(arm.model).rnea()(s, s_dot, s_ddot))
-    return (g, g_dot, g_ddot, ca.vertcat(*joints), ca.vertcat(*rates), ca.vertcat(*accelerations),
-            ca.vertcat(*efforts))
+@dataclass(frozen=True)
+class _Layout:
+    """Where things are in the decision vector: N stages ``w_k = (q, v, p, a)`` then
+    ``x_N = (q, v, p)``, then T (s) for minimum time."""
 
+    nq: int
+    n: int
+    knots: int
+    free_time: bool
 
-def _compiled(fun: ca.Function, hessian: bool = False) -> ca.Function:
-    """``fun`` compiled to C (with its Jacobian, unless it is itself a ``hessian``
-    kernel), cached on disk by a hash of the code; ``fun`` itself where no C compiler
-    is available."""
-    try:
-        return compile_function(fun, opt=HESSIAN_KERNEL_OPT if hessian else "-O1", with_jacobian=not hessian)
-    except RuntimeError:
-        return fun
+    @property
+    def nx(self) -> int:
+        return self.nq + 2 * self.n
+
+    @property
+    def nw(self) -> int:
+        return self.nx + self.n
+
+    @property
+    def size(self) -> int:
+        return self.knots * self.nw + self.nx + int(self.free_time)
+
+    def pack(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, duration: float) -> np.ndarray:
+        """Decision vector from knots Q (N+1, nq), rates V (N+1, n), accelerations A (N, n)."""
+        previous = np.vstack([np.zeros(self.n), A])
+        stages = np.hstack([Q[:-1], V[:-1], previous[:-1], A]).ravel()
+        parts = [stages, Q[-1], V[-1], previous[-1]] + ([np.array([duration])] if self.free_time else [])
+        return np.concatenate(parts)
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Knots Q (N+1, nq), rates V (N+1, n), accelerations A (N, n)."""
+        N, nq, n = self.knots, self.nq, self.n
+        stages = x[:N * self.nw].reshape(N, self.nw)
+        last = x[N * self.nw:N * self.nw + self.nx]
+        Q = np.vstack([stages[:, :nq], last[:nq]])
+        V = np.vstack([stages[:, nq:nq + n], last[nq:nq + n]])
+        return Q, V, stages[:, self.nx:]
 
 
 @dataclass
@@ -203,22 +184,44 @@ class _Constraint:
     name: str
     unit: str
     expr: ca.MX          # shape (n, K): column per sample
-    lower: np.ndarray    # (n,) or (n, K)
+    lower: np.ndarray    # (n,)
     upper: np.ndarray
     labels: list[str]
-    as_variable_bounds: bool = False   # imposed through lbx/ubx, reported like the others
 
 
-class ConstantAccelerationCollocation:
-    """The transcription: knots (q, v), piecewise-constant accelerations, torques by
-    inverse dynamics at both ends of each interval.  Swappable: anything with
-    ``build(robot, arms, rig, settings, start_q, goal, guess_q)`` returning an OCP."""
+class _Rows:
+    """The constraint rows of one stage: values, bounds, Jacobian blocks (w.r.t. the
+    stage's own variables) and their transposed products ``(λ, λ_f) ↦ Jᵀλ`` (plus, for
+    the per-point rows, the objective's gradient through the same reverse sweep)."""
 
-    name = "constant-acceleration inverse-dynamics collocation"
+    def __init__(self) -> None:
+        self.values: list[ca.MX] = []
+        self.lower: list[np.ndarray] = []
+        self.upper: list[np.ndarray] = []
+        self.jacobians: list[ca.MX | ca.DM | None] = []
+        self.transposed: list[Callable[[ca.MX, ca.MX], ca.MX]] = []
 
-    def build(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams, settings: OCPSettings,
-              start_q: np.ndarray, goal: Goal, guess_goal_q: np.ndarray) -> OCP:
-        return OCP(robot, arms, rig, settings, start_q, goal, guess_goal_q)
+    def add(self, value: ca.MX, lower: float | np.ndarray, upper: float | np.ndarray,
+            jacobian: ca.MX | ca.DM | None, transposed: Callable[[ca.MX, ca.MX], ca.MX] | None = None) -> None:
+        rows = value.numel()
+        self.values.append(value)
+        self.lower.append(np.broadcast_to(np.asarray(lower, dtype=float), (rows,)))
+        self.upper.append(np.broadcast_to(np.asarray(upper, dtype=float), (rows,)))
+        self.jacobians.append(jacobian)
+        self.transposed.append(transposed or (lambda lam, lam_f, jac=jacobian: ca.mtimes(jac.T, lam)))
+
+    @property
+    def count(self) -> int:
+        return sum(v.numel() for v in self.values)
+
+    def vector_jacobian(self, lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+        """Σ Jᵀλ over the groups (``lam`` this stage's multipliers) plus ``lam_f`` times the
+        objective's torque terms."""
+        total, offset = 0, 0
+        for value, product in zip(self.values, self.transposed):
+            total = total + product(lam[offset:offset + value.numel()], lam_f)
+            offset += value.numel()
+        return total
 
 
 class OCP:
@@ -226,328 +229,476 @@ class OCP:
 
     def __init__(self, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
                  settings: OCPSettings, start_q: np.ndarray, goal: Goal, guess_goal_q: np.ndarray):
+        if settings.solver not in SOLVERS:
+            raise ValueError(f"OCPSettings.solver = {settings.solver!r}: allowed {', '.join(map(repr, SOLVERS))}")
+        if settings.hessian_approximation not in ("auto", "gauss-newton", "limited-memory"):
+            raise ValueError(f"OCPSettings.hessian_approximation = {settings.hessian_approximation!r}: allowed "
+                             f"'auto', 'gauss-newton', 'limited-memory'")
         started = time.perf_counter()
         self.robot, self.arms, self.rig, self.settings = robot, arms, rig, settings
-        self.kernels = _Kernels(robot, arms, rig, settings.compile_kernels)
         self.start_q = np.asarray(start_q, dtype=float)
         self.goal = goal
-        self._build(guess_goal_q)
+        self.nominal_tensions = constant_tensions(robot, rig.gravity_m_s2).tensions_N
+        loop = rig.tension_loop
+        self.tension_gain = loop.effective_mass_kg * tension_overshoot(loop.damping_ratio)
+        self.kernels = PointKernels(robot, arms, rig, self.nominal_tensions, self.tension_gain,
+                                    settings.compile_kernels)
+        n = len(robot.arm_joint_names)
+        self.layout = _Layout(robot.model.nq, n, settings.knots, settings.duration_s is None)
+        self._build()
+        self.x0 = self._initial_guess(guess_goal_q)
+        self._make_solvers()
         self.build_time_s = time.perf_counter() - started
 
     # --- building ---------------------------------------------------------------
 
-    def _build(self, guess_goal_q: np.ndarray) -> None:
-        robot, s = self.robot, self.settings
+    def _build(self) -> None:
+        robot, s, L, K = self.robot, self.settings, self.layout, self.kernels
         model = robot.model
-        N, n, nq = s.knots, len(robot.arm_joint_names), model.nq
+        N, n, nq, nx, nw = L.knots, L.n, L.nq, L.nx, L.nw
         arm_q = robot.arm_q_indices
-        Q = ca.MX.sym("Q", nq, N + 1)
-        V = ca.MX.sym("V", n, N + 1)
-        A = ca.MX.sym("A", n, N)
-        T = ca.MX.sym("T") if s.duration_s is None else ca.MX(s.duration_s)
+        X = ca.MX.sym("x", L.size)
+        W = ca.reshape(X[:N * nw], nw, N)
+        last = X[N * nw:N * nw + nx]
+        T = X[-1] if L.free_time else ca.MX(s.duration_s)
         h = T / N
-        variables = [ca.vec(Q), ca.vec(V), ca.vec(A)] + ([T] if s.duration_s is None else [])
-        self._shapes = (nq, n, N)
-        constraints: list[_Constraint] = []
-        equalities: list[ca.MX] = []
-        self._curved: list[tuple[int, int, Callable[[ca.MX, ca.MX], ca.MX]]] = []
+        Q = ca.horzcat(W[:nq, :], last[:nq])
+        V = ca.horzcat(W[nq:nq + n, :], last[nq:nq + n])
+        Prev = ca.horzcat(W[nq + n:nx, :], last[nq + n:])
+        A = W[nx:, :]
+        starts = ca.vertcat(Q[:, :-1], V[:, :-1], A)          # (q_k, v_k, a_k)
+        ends = ca.vertcat(Q[:, 1:], V[:, 1:], Prev[:, 1:])     # (q_k+1, v_k+1, p_k+1)
 
-        def curved(expr: ca.MX, hessian: Callable[[ca.MX, ca.MX], ca.MX] | None = None) -> None:
-            """An equality whose curvature the Gauss-Newton Hessian keeps: ``hessian(λ, x)``
-            is the Hessian of ``λᵀ expr`` (default: CasADi's, for cheap expressions)."""
-            term = hessian or (lambda lam, x: ca.hessian(ca.dot(lam, expr), x)[0])
-            self._curved.append((sum(e.numel() for e in equalities), expr.numel(), term))
-            equalities.append(expr)
-
-        q_arm = Q[arm_q.tolist(), :]
-        kinematics = [ca.vec(q_arm[:, 1:] - q_arm[:, :-1] - h * V[:, :-1] - h**2 / 2 * A),
-                      ca.vec(V[:, 1:] - V[:, :-1] - h * A)]
-        for rows in kinematics:  # linear for a fixed duration, bilinear in T for minimum time
-            if s.duration_s is None:
-                curved(rows)
-            else:
-                equalities.append(rows)
-        id_start = self.kernels.inverse_dynamics.map(N)
-        tau0, v_full0, _ = id_start(Q[:, :-1], V[:, :-1], A)
-        tau1, v_full1, _ = id_start(Q[:, 1:], V[:, 1:], A)
-        if robot.floating:
-            integrate = self.kernels.sym.integrate().map(N)
-            step = ca.vertcat(h * (v_full0[:6, :] + v_full1[:6, :]) / 2, ca.MX.zeros(n, N))
-            curved(ca.vec(Q[:7, 1:] - integrate(Q[:, :-1], step)[:7, :]),
-                   lambda lam, x: self._base_hessian(Q, V, h, lam, x))
-        equalities.append(Q[:, 0] - self.start_q)
-        equalities.append(V[:, 0])
-        equalities.append(V[:, -1])
         self._goal_keys = (tuple(self.goal.joints), tuple(self.goal.positions))
         n_targets = len(self.goal.joints) + 3 * len(self.goal.positions)
-        targets = ca.MX.sym("targets", n_targets)
-        self.parameters = self._target_vector(self.goal)
-        for i, index in enumerate(self.goal.joints):
-            equalities.append(Q[int(arm_q[index]), -1] - targets[i])
-        for knot, arm_values in self.goal.waypoints:
-            equalities.append(Q[arm_q.tolist(), knot] - arm_values)
-        for i, frame in enumerate(self.goal.positions):
-            offset = len(self.goal.joints) + 3 * i
-            reach = self.kernels.sym.frame_position(frame)(Q[:, -1]) - targets[offset:offset + 3]
-            curved(reach)
+        n_waypoints = sum(values.size for _, values in self.goal.waypoints)
+        P = ca.MX.sym("p", n_targets + nq + n_waypoints)
+        targets, start_q, waypoint_values = P[:n_targets], P[n_targets:n_targets + nq], P[n_targets + nq:]
+        self.parameters = np.concatenate([self._target_vector(self.goal), self.start_q]
+                                         + [values for _, values in self.goal.waypoints])
 
-        names = list(robot.arm_joint_names)
+        point_start, point_end = K.point.map(N)(starts), K.point.map(N)(ends)
+        steps = K.step.map(N)(starts, ca.repmat(h, 1, N))
+        next_state = ca.horzcat(W[:nx, 1:], last)
+        dynamics = next_state - ca.vertcat(steps, A)
+        n_int = K.n_interval
+
+        # selections: point inputs → stage variables
+        select_start = ca.DM(ca.Sparsity.triplet(nq + 2 * n, nw, list(range(nq + 2 * n)),
+                                                 list(range(nq + n)) + list(range(nx, nw))), 1.0)
+        select_end = ca.DM(ca.Sparsity.triplet(nq + 2 * n, nw, list(range(nx)), list(range(nx))), 1.0)
+        select_end_last = ca.DM.eye(nx)
+        select_a = ca.DM(ca.Sparsity.triplet(n, nw, list(range(n)), list(range(nx, nw))), 1.0)
+        if L.free_time:
+            step_jac = point_jac_start = point_jac_end = None
+        else:
+            step_jac = K.mapped_jacobians(K.step, N, starts, ca.repmat(h, 1, N))[0]
+            point_jac_start = K.mapped_jacobians(K.point, N, starts)[0]
+            point_jac_end = K.mapped_jacobians(K.point, N, ends)[0]
+
         limit = model.effortLimit[robot.arm_v_indices] * s.torque_scale - s.gravity_margin_Nm
-        if np.any(limit <= 0.0):
-            limit = np.maximum(limit, 1e-6)
-        self.torque_bound = limit
-        taus = ca.horzcat(tau0, tau1)
-        constraints.append(_Constraint("dd_torque", "N·m", taus, -TORQUE_ENVELOPE * limit,
-                                       TORQUE_ENVELOPE * limit, names))
-        speed = model.velocityLimit[robot.arm_v_indices] * s.speed_scale
-        constraints.append(_Constraint("joint_speed", "rad/s", V, -speed, speed, names, as_variable_bounds=True))
-        constraints.append(_Constraint("joint_position", "rad", q_arm, model.lowerPositionLimit[arm_q],
-                                       model.upperPositionLimit[arm_q], names, as_variable_bounds=True))
-        constraints += self._rig_constraints(Q, V, A)
+        self.torque_bound = np.maximum(limit, 1e-6)
+        torque = TORQUE_ENVELOPE * self.torque_bound
+        interval_lo, interval_hi, knot_lo, knot_hi = self._point_bounds(torque)
+        arm_rows = ca.DM(ca.Sparsity.triplet(len(arm_q), nw, list(range(len(arm_q))), arm_q.tolist()), 1.0)
 
-        residuals = [np.sqrt(s.weight_effort) * ca.vec((tau0 + tau1) / 2 / limit[:, None]),
-                     np.sqrt(s.weight_smoothness) * ca.vec(A)]
-        if robot.floating:
-            residuals.append(np.sqrt(4 * s.weight_base_attitude) * ca.vec(Q[3:6, :]))
-        residual = ca.vertcat(*residuals) * ca.sqrt(h)
-        objective = ca.sumsqr(residual)
-        if s.duration_s is None:
-            objective = MIN_TIME_REGULARIZATION * objective + T
-        self._residual = residual
-        self._constraints = constraints
-        general = [c for c in constraints if not c.as_variable_bounds]
-        g = ca.vertcat(*equalities, *[ca.vec(c.expr) for c in general])
-        n_eq = sum(e.numel() for e in equalities)
-        lbg = [np.zeros(n_eq)] + [_bounds(c, c.lower) for c in general]
-        ubg = [np.zeros(n_eq)] + [_bounds(c, c.upper) for c in general]
-        x = ca.vertcat(*variables)
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self.lbx, self.ubx = np.full(x.numel(), -np.inf), np.full(x.numel(), np.inf)
-        q_rows = (np.arange(N + 1)[:, None] * nq + arm_q[None, :]).ravel()
-        self.lbx[q_rows] = np.tile(model.lowerPositionLimit[arm_q], N + 1)
-        self.ubx[q_rows] = np.tile(model.upperPositionLimit[arm_q], N + 1)
-        v_rows = slice(nq * (N + 1), (nq + n) * (N + 1))
-        self.lbx[v_rows], self.ubx[v_rows] = np.tile(-speed, N + 1), np.tile(speed, N + 1)
-        if s.duration_s is None:
-            self.lbx[-1], self.ubx[-1] = 0.2, 120.0
-        self.nlp = {"x": x, "f": objective, "g": g, "p": targets}
-        self._report_fn = ca.Function("report", [x], [c.expr for c in constraints])
-        self.x0 = self._initial_guess(guess_goal_q)
-        self.n_variables, self.n_constraints = x.numel(), g.numel()
-        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                   "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
-                   **self._hessian_options(x, targets, g)}
-        self.solver = ca.nlpsol("ocp", "ipopt", self.nlp, {**options, "ipopt.mu_strategy": "adaptive"})
-        quasi_newton = options.get("ipopt.hessian_approximation") == "limited-memory"
+        c_effort = np.sqrt(s.weight_effort / 2) / self.torque_bound
+        effort_weight = h * c_effort**2       # objective Σ effort_weight·τ² at every interval end
+        stages = [_Rows() for _ in range(N + 1)]
+        for k in range(N):
+            rows = stages[k]
+            jac_dyn = None if step_jac is None else -ca.vertcat(ca.mtimes(step_jac[k], select_start), select_a)
+            rows.add(dynamics[:, k], 0.0, 0.0, jac_dyn)
+            if k == 0:
+                start_rows = ca.DM(ca.Sparsity.triplet(nx, nw, list(range(nx)), list(range(nx))), 1.0)
+                rows.add(ca.vertcat(Q[:, 0] - start_q, V[:, 0], Prev[:, 0]), 0.0, 0.0, start_rows)
+            self._add_point(rows, point_start[:, k], None if point_jac_start is None else point_jac_start[k],
+                            select_start, starts[:, k], np.concatenate([interval_lo, knot_lo]),
+                            np.concatenate([interval_hi, knot_hi]), effort_weight)
+            if k >= 1:
+                self._add_point(rows, point_end[:n_int, k - 1],
+                                None if point_jac_end is None else point_jac_end[k - 1][:n_int, :],
+                                select_end, ends[:, k - 1], interval_lo, interval_hi, effort_weight)
+        final = stages[N]
+        self._add_point(final, point_end[:, N - 1], None if point_jac_end is None else point_jac_end[N - 1],
+                        select_end_last, ends[:, N - 1], np.concatenate([interval_lo, knot_lo]),
+                        np.concatenate([interval_hi, knot_hi]), effort_weight)
+        final.add(V[:, N], 0.0, 0.0, ca.DM(ca.Sparsity.triplet(n, nx, list(range(n)), list(range(nq, nq + n))), 1.0))
+        offset = 0
+        for knot, values in self.goal.waypoints:
+            selection = arm_rows if knot < N else arm_rows[:, :nx]
+            stages[knot].add(Q[arm_q.tolist(), knot] - waypoint_values[offset:offset + values.size], 0.0, 0.0,
+                             selection)
+            offset += values.size
+        for i, index in enumerate(self.goal.joints):
+            final.add(Q[int(arm_q[index]), N] - targets[i], 0.0, 0.0,
+                      ca.DM(ca.Sparsity.triplet(1, nx, [0], [int(arm_q[index])]), 1.0))
+        q_last = ca.MX.sym("q_last", nq)
+        reach_expr = ca.vertcat(*[K.sym.frame_position(frame)(q_last) for frame in self.goal.positions])
+        self._reach_curvature = None
+        if self.goal.positions:
+            reach = ca.Function("reach", [q_last], [reach_expr])
+            reach_jac = ca.horzcat(ca.densify(ca.jacobian(reach_expr, q_last)), ca.MX.zeros(reach_expr.numel(),
+                                                                                          2 * n))
+            reach_jac_fun = ca.Function("reach_jacobian", [q_last], [reach_jac])
+            lam_reach = ca.MX.sym("lam_reach", reach_expr.numel())
+            self._reach_curvature = (ca.Function("reach_curvature", [q_last, lam_reach],
+                                                 [ca.densify(ca.hessian(ca.dot(lam_reach, reach_expr), q_last)[0])]),
+                                     reach_expr.numel())
+            final.add(reach(Q[:, N]) - targets[len(self.goal.joints):], 0.0, 0.0, reach_jac_fun(Q[:, N]))
+
+        g = ca.vertcat(*[value for rows in stages for value in rows.values])
+        self.lbg = np.concatenate([b for rows in stages for b in rows.lower])
+        self.ubg = np.concatenate([b for rows in stages for b in rows.upper])
+        self._stage_ng = [rows.count - (nx if k < N else 0) for k, rows in enumerate(stages)]
+
+        # objective: trapezoid of the squared normalised torques, smoothness, base attitude
+        c_smooth = np.sqrt(s.weight_smoothness)
+        c_attitude = np.sqrt(4 * s.weight_base_attitude)
+        tau_start, tau_end = point_start[:n, :], point_end[:n, :]
+        attitude = Q[3:6, :] if robot.floating else ca.MX.zeros(0, N + 1)
+        regularisation = h * (ca.sumsqr(c_effort * tau_start) + ca.sumsqr(c_effort * tau_end)
+                              + ca.sumsqr(c_smooth * A) + ca.sumsqr(c_attitude * attitude))
+        objective = MIN_TIME_REGULARIZATION * regularisation + T if L.free_time else regularisation
+
+        self._constraints = self._named_constraints(Q, V, point_start, point_end, torque, interval_lo, interval_hi,
+                                                    knot_lo, knot_hi)
+        self._report_fn = ca.Function("report", [X], [c.expr for c in self._constraints])
+        self.lbx, self.ubx = self._variable_bounds()
+        self.nlp = {"x": X, "f": objective, "g": g, "p": P}
+        self.n_variables, self.n_constraints = X.numel(), g.numel()
+        self._stages = stages
+        if not L.free_time:
+            self._derivatives = self._gauss_newton(X, P, g, objective, stages, starts, ends,
+                                                   c_effort * np.sqrt(float(h)), c_smooth * np.sqrt(float(h)),
+                                                   c_attitude * np.sqrt(float(h)), select_start, select_end,
+                                                   select_a)
+
+    def _add_point(self, rows: _Rows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
+                   lower: np.ndarray, upper: np.ndarray, effort_weight: ca.MX | np.ndarray) -> None:
+        """Rows of the per-point kernel at ``point`` (the first ``value.numel()`` outputs),
+        with their Jacobian w.r.t. the stage variables, and one reverse sweep for their
+        ``Jᵀλ`` and the gradient of the effort term ``Σ effort_weight·τ²`` at this point."""
+        total, n = self.kernels.point.size1_out(0), self.layout.n
+        seed = ca.vertcat(2 * effort_weight * value[:n], ca.MX.zeros(total - n))
+
+        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            padded = ca.vertcat(lam, ca.MX.zeros(total - value.numel())) if value.numel() < total else lam
+            return ca.mtimes(selection.T, self.kernels.point_vjp(point, padded + lam_f * seed))
+        rows.add(value, lower, upper, None if jacobian is None else ca.mtimes(jacobian, selection), transposed)
+
+    def _point_bounds(self, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Bounds of the interval rows and of the knot rows of the per-point kernel."""
+        rig, ns = self.rig, len(self.arms)
+        p = rig.suspension_arm
+        nw = self.kernels.n_wires
+        loop = rig.tension_loop
+        friction = (1.0 - loop.friction_compensation) * loop.pulley_friction_N
+        nominal = self.nominal_tensions
+        room = np.minimum(rig.wires.usable_max_N - nominal, nominal - rig.wires.usable_min_N) - friction
+        self._tension_bounds = (nominal - room, nominal + room)
+        interval_lo = np.concatenate([-torque, -np.tile(p.acceleration_limits, ns), -np.tile(p.force_limits, ns),
+                                      nominal - room])
+        interval_hi = np.concatenate([torque, np.tile(p.acceleration_limits, ns), np.tile(p.force_limits, ns),
+                                      nominal + room])
+        knot_lo = np.concatenate([np.tile(p.lower, ns), -np.tile(p.speed_limits, ns), np.full(nw, -np.inf),
+                                  np.full(nw, -np.inf)])
+        knot_hi = np.concatenate([np.tile(p.upper, ns), np.tile(p.speed_limits, ns),
+                                  np.full(nw, rig.suspension_height_m - GIMBAL_CLEARANCE_M),
+                                  np.full(nw, self.settings.inclination_rad)])
+        return interval_lo, interval_hi, knot_lo, knot_hi
+
+    def _named_constraints(self, Q, V, point_start, point_end, torque, interval_lo, interval_hi, knot_lo,
+                           knot_hi) -> list[_Constraint]:
+        """Every named constraint as (rows, samples): interval quantities at both ends of
+        each interval, knot quantities at the knots."""
+        robot, K = self.robot, self.kernels
+        n, ns, nw = self.layout.n, K.n_suspension, K.n_wires
+        n_int = K.n_interval
+        both = ca.horzcat(point_start[:n_int, :], point_end[:n_int, :])
+        knots = ca.horzcat(point_start[n_int:, :], point_end[n_int:, -1])
+        arm_q = robot.arm_q_indices
+        model = robot.model
+        speed = model.velocityLimit[robot.arm_v_indices] * self.settings.speed_scale
+        names = list(robot.arm_joint_names)
+        labels = [name for arm in self.arms for name in arm.joint_names]
+        wires = list(robot.gimbal_frames)
+        i_acc, i_force, i_tension = n, n + ns, n + 2 * ns
+        j_speed, j_z, j_incl = ns, 2 * ns, 2 * ns + nw
+
+        def rows(block, a, b):
+            return block[a:b, :]
+        return [
+            _Constraint("dd_torque", "N·m", rows(both, 0, n), -torque, torque, names),
+            _Constraint("joint_speed", "rad/s", V, -speed, speed, names),
+            _Constraint("joint_position", "rad", Q[arm_q.tolist(), :], model.lowerPositionLimit[arm_q],
+                        model.upperPositionLimit[arm_q], names),
+            _Constraint("suspension_range", "rad|m", rows(knots, 0, ns), knot_lo[:ns], knot_hi[:ns], labels),
+            _Constraint("suspension_speed", "rad/s|m/s", rows(knots, j_speed, j_z), knot_lo[j_speed:j_z],
+                        knot_hi[j_speed:j_z], labels),
+            _Constraint("suspension_acceleration", "rad/s²|m/s²", rows(both, i_acc, i_force),
+                        interval_lo[i_acc:i_force], interval_hi[i_acc:i_force], labels),
+            _Constraint("suspension_force", "N·m|N", rows(both, i_force, i_tension), interval_lo[i_force:i_tension],
+                        interval_hi[i_force:i_tension], labels),
+            _Constraint("gimbal_below_suspension", "m", rows(knots, j_z, j_incl), knot_lo[j_z:j_incl],
+                        knot_hi[j_z:j_incl], wires),
+            _Constraint("wire_inclination", "rad", rows(knots, j_incl, j_incl + nw), knot_lo[j_incl:],
+                        knot_hi[j_incl:], wires),
+            _Constraint("wire_tension", "N", rows(both, i_tension, i_tension + nw), interval_lo[i_tension:],
+                        interval_hi[i_tension:], wires),
+        ]
+
+    def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Arm joint ranges and speed limits on every knot; T in [0.2, 120] s."""
+        robot, L = self.robot, self.layout
+        model = robot.model
+        arm_q = robot.arm_q_indices
+        speed = model.velocityLimit[robot.arm_v_indices] * self.settings.speed_scale
+        lower, upper = np.full(L.nw, -np.inf), np.full(L.nw, np.inf)
+        lower[arm_q], upper[arm_q] = model.lowerPositionLimit[arm_q], model.upperPositionLimit[arm_q]
+        lower[L.nq:L.nq + L.n], upper[L.nq:L.nq + L.n] = -speed, speed
+        lbx = np.concatenate([np.tile(lower, L.knots), lower[:L.nx]] + ([np.array([0.2])] if L.free_time else []))
+        ubx = np.concatenate([np.tile(upper, L.knots), upper[:L.nx]] + ([np.array([120.0])] if L.free_time else []))
+        return lbx, ubx
+
+    def _gauss_newton(self, X, P, g, objective, stages, starts, ends, c_effort, c_smooth,
+                      c_attitude, select_start, select_end, select_a) -> dict[str, ca.Function]:
+        """The NLP's derivative functions, assembled stage by stage: the constraint
+        Jacobian (block diagonal plus the identity of the next state in the dynamics
+        rows), the Gauss-Newton Hessian with the goal curvature, the Lagrangian's
+        gradient and the objective's gradient."""
+        K, L = self.kernels, self.layout
+        N, n, nx, nw = L.knots, L.n, L.nx, L.nw
+        torque_start = K.mapped_jacobians(K.torque, N, starts)[0]
+        torque_end = K.mapped_jacobians(K.torque, N, ends)[0]
+        attitude = ca.DM(ca.Sparsity.triplet(3, nw, [0, 1, 2], [3, 4, 5]), 1.0) if self.robot.floating else None
+        blocks_h, grads, jac_blocks = [], [], []
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+        Wq = ca.reshape(X[:N * nw], nw, N)
+        last = X[N * nw:N * nw + nx]
+        offset = 0
+        rows_next, cols_next = [], []
+        vjp_parts, effort_parts = [], []
+        for k in range(N + 1):
+            width = nw if k < N else nx
+            variables = Wq[:, k] if k < N else last
+            torques = []      # Jacobians of the effort residuals (their gradient comes with Jᵀλ)
+            linear: list[tuple[ca.DM, ca.MX]] = []   # (Jacobian, residual) of smoothness and attitude
+            if k < N:
+                torques.append(c_effort[:, None] * ca.mtimes(torque_start[k], select_start))
+                linear.append((c_smooth * select_a, c_smooth * variables[nx:]))
+            if k >= 1:
+                selection = select_end if k < N else ca.DM.eye(nx)
+                torques.append(c_effort[:, None] * ca.mtimes(torque_end[k - 1], selection))
+            if attitude is not None:
+                linear.append((c_attitude * attitude[:, :width], c_attitude * variables[3:6]))
+            hessian = 2 * lam_f * (sum((ca.mtimes(J.T, J) for J in torques), ca.MX(width, width))
+                                   + sum((ca.mtimes(J.T, J) for J, _ in linear), ca.MX(width, width)))
+            gradient = 2 * sum((ca.mtimes(J.T, r) for J, r in linear), ca.MX.zeros(width))
+            count = stages[k].count
+            lam = lam_g[offset:offset + count]
+            if k == N and self._reach_curvature is not None:
+                curvature, rows = self._reach_curvature
+                block = curvature(last[:L.nq], lam[count - rows:])
+                hessian = hessian + ca.diagcat(block, ca.MX.zeros(2 * n, 2 * n))
+            blocks_h.append(hessian)
+            grads.append(gradient)
+            jac_blocks.append(ca.vertcat(*stages[k].jacobians))
+            vjp_parts.append(stages[k].vector_jacobian(lam, lam_f))
+            effort_parts.append(stages[k].vector_jacobian(ca.MX.zeros(count), ca.MX(1.0)))
+            if k < N:
+                rows_next += list(range(offset, offset + nx))
+                cols_next += list(range((k + 1) * nw, (k + 1) * nw + nx))
+            offset += count
+        identity_next = ca.DM(ca.Sparsity.triplet(g.numel(), X.numel(), rows_next, cols_next), 1.0)
+        jacobian = ca.diagcat(*jac_blocks) + identity_next
+        grad_linear = ca.vertcat(*grads)
+        grad_f = ca.densify(grad_linear + ca.vertcat(*effort_parts))   # fatrop reads gradients as dense vectors
+        grad_lagrangian = ca.densify(lam_f * grad_linear + ca.vertcat(*vjp_parts)
+                                     + ca.mtimes(identity_next.T, lam_g))
+        hessian = ca.diagcat(*blocks_h)
+        grad_p = ca.densify(ca.jtimes(g, P, lam_g, True))
+        names_l = ["x", "p", "lam_f", "lam_g"]
+        return {
+            "nlp": ca.Function("nlp", [X, P], [objective, g], ["x", "p"], ["f", "g"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [X, P], [g, jacobian], ["x", "p"], ["g", "jac_g_x"]),
+            "nlp_grad_f": ca.Function("nlp_grad_f", [X, P], [grad_f], ["x", "p"], ["grad_f_x"]),
+            "nlp_hess_l": ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [grad_lagrangian, hessian], names_l,
+                                      ["grad_gamma_x", "hess_gamma_x_x"]),
+            "nlp_grad": ca.Function("nlp_grad", [X, P, lam_f, lam_g], [objective, g, grad_lagrangian, grad_p],
+                                    names_l, ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
+        }
+
+    # --- solvers ----------------------------------------------------------------
+
+    def _make_solvers(self) -> None:
+        """fatrop (a compiled library of the NLP functions) where the problem allows it,
+        IPOPT otherwise and as the fallback."""
+        s, L = self.settings, self.layout
+        quasi_newton = s.hessian_approximation == "limited-memory" or (L.free_time and
+                                                                       s.hessian_approximation == "auto")
+        common = {"print_time": False, "calc_lam_p": False}
+        ipopt = {**common, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": s.max_iterations,
+                 "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4}
+        if quasi_newton or L.free_time:
+            ipopt["ipopt.hessian_approximation"] = "limited-memory"
+        else:
+            d = self._derivatives
+            lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_constraints)
+            x, p = self.nlp["x"], self.nlp["p"]
+            hessian = d["nlp_hess_l"](x, p, lam_f, lam_g)[1]
+            ipopt.update(jac_g=d["nlp_jac_g"],
+                         grad_f=ca.Function("nlp_grad_f", [x, p], [self.nlp["f"], d["nlp_grad_f"](x, p)],
+                                            ["x", "p"], ["f", "grad_f_x"]),
+                         hess_lag=ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(hessian)],
+                                              ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]))
+        self.ipopt = ca.nlpsol("ocp", "ipopt", self.nlp, {**ipopt, "ipopt.mu_strategy": "adaptive"})
         # L-BFGS restarts its curvature memory: IPOPT's warm-start mode then costs more iterations
         # than a primal start (dual-arm minimum time, 1 cm shift: 97 against 56; cold 34), so
         # only x0 is passed.
-        self.warm_solver = None if quasi_newton else ca.nlpsol("ocp_warm", "ipopt", self.nlp,
-                                                               {**options, **WARM_START_OPTIONS})
-
-    def _hessian_options(self, x: ca.MX, targets: ca.MX, g: ca.MX) -> dict[str, object]:
-        """IPOPT's Hessian: Gauss-Newton (2 JᵀJ of the least-squares objective, the
-        constraints' curvature left out), L-BFGS, or CasADi's exact Hessian."""
-        choice = self.settings.hessian_approximation
-        if choice == "auto":
-            choice = "limited-memory" if self.settings.duration_s is None else "gauss-newton"
-        if choice == "limited-memory":
-            return {"ipopt.hessian_approximation": "limited-memory"}
-        if choice == "exact":
-            return {}
-        if choice != "gauss-newton":
-            raise ValueError(f"OCPSettings.hessian_approximation = {choice!r}: allowed 'auto', "
-                             f"'gauss-newton', 'limited-memory', 'exact'")
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-        jac = ca.jacobian(self._residual, x)
-        scale = MIN_TIME_REGULARIZATION if self.settings.duration_s is None else 1.0
-        hessian = 2 * scale * lam_f * ca.mtimes(jac.T, jac)
-        for offset, rows, term in self._curved:
-            hessian = hessian + term(lam_g[offset:offset + rows], x)
-        hessian = ca.triu(hessian)
-        return {"hess_lag": ca.Function("nlp_hess_l", [x, targets, lam_f, lam_g], [hessian],
-                                        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])}
-
-    def _base_hessian(self, Q: ca.MX, V: ca.MX, h: ca.MX, lam: ca.MX, x: ca.MX) -> ca.MX:
-        """Hessian (nx, nx) of ``λᵀ`` base-integration rows: the per-interval blocks of the
-        compiled kernel, scattered onto the knots' (q, v) by a constant selection matrix."""
-        nq, n, N = self._shapes
-        blocks = self.kernels.base_curvature.map(N)(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], ca.repmat(h, 1, N),
-                                                    ca.reshape(lam, 7, N))
-        z = 2 * (nq + n)
-        v_offset = nq * (N + 1)
-        rows, cols = [], []
-        for k in range(N):
-            indices = np.concatenate([k * nq + np.arange(nq), v_offset + k * n + np.arange(n),
-                                      (k + 1) * nq + np.arange(nq), v_offset + (k + 1) * n + np.arange(n)])
-            rows.extend(k * z + np.arange(z))
-            cols.extend(indices)
-        selection = ca.DM(ca.Sparsity.triplet(N * z, x.numel(), rows, cols), 1.0)
-        diagonal = ca.diagcat(*ca.horzsplit(blocks, z))
-        return ca.mtimes(selection.T, ca.mtimes(diagonal, selection))
-
-    def _rig_constraints(self, Q: ca.MX, V: ca.MX, A: ca.MX) -> list[_Constraint]:
-        rig, robot = self.rig, self.robot
-        N = self.settings.knots
-        p = rig.suspension_arm
-        rig_map = self.kernels.rig.map(N)
-        start = rig_map(Q[:, :-1], V[:, :-1], A)
-        end = rig_map(Q[:, 1:], V[:, 1:], A)
-        knots = [ca.horzcat(a, b[:, -1]) for a, b in zip(start, end)]
-        both = [ca.horzcat(a, b) for a, b in zip(start, end)]
-        s, s_dot, _, _, gimbal_z, inclination, _ = knots
-        _, _, s_ddot, force, _, _, gz_ddot = both
-        ns = len(self.arms)
-        labels = [n for arm in self.arms for n in arm.joint_names]
-        wires = list(robot.gimbal_frames)
-        nominal = constant_tensions(robot, rig.gravity_m_s2).tensions_N
-        self.nominal_tensions = nominal
-        loop = rig.tension_loop
-        friction = (1.0 - loop.friction_compensation) * loop.pulley_friction_N
-        room = np.minimum(rig.wires.usable_max_N - nominal, nominal - rig.wires.usable_min_N) - friction
-        self.tension_gain = loop.effective_mass_kg * tension_overshoot(loop.damping_ratio)
-        return [
-            _Constraint("suspension_range", "rad|m", s, np.tile(p.lower, ns), np.tile(p.upper, ns), labels),
-            _Constraint("suspension_speed", "rad/s|m/s", s_dot, -np.tile(p.speed_limits, ns),
-                        np.tile(p.speed_limits, ns), labels),
-            _Constraint("suspension_acceleration", "rad/s²|m/s²", s_ddot, -np.tile(p.acceleration_limits, ns),
-                        np.tile(p.acceleration_limits, ns), labels),
-            _Constraint("suspension_force", "N·m|N", force, -np.tile(p.force_limits, ns),
-                        np.tile(p.force_limits, ns), labels),
-            _Constraint("gimbal_below_suspension", "m", gimbal_z, np.full(len(wires), -np.inf),
-                        np.full(len(wires), rig.suspension_height_m - GIMBAL_CLEARANCE_M), wires),
-            _Constraint("wire_inclination", "rad", inclination, np.full(len(wires), -np.inf),
-                        np.full(len(wires), self.settings.inclination_rad), wires),
-            _Constraint("wire_tension", "N", nominal[:, None] + self.tension_gain * gz_ddot,
-                        nominal - room, nominal + room, wires),
-        ]
+        self.ipopt_warm = None if ipopt.get("ipopt.hessian_approximation") else \
+            ca.nlpsol("ocp_warm", "ipopt", self.nlp, {**ipopt, **IPOPT_WARM_START_OPTIONS})
+        wants_fatrop = s.solver == "fatrop" or (s.solver == "auto" and not L.free_time)
+        self.fatrop = self.fatrop_warm = None
+        if s.solver == "fatrop" and (L.free_time or quasi_newton):
+            raise ValueError("OCPSettings.solver = 'fatrop': needs a fixed duration and the Gauss-Newton Hessian")
+        if wants_fatrop and not quasi_newton and self.kernels.compiled and s.solver != "ipopt":
+            try:
+                library = compiled_bundle(list(self._derivatives.values()), "ocp_nlp",
+                                          libraries=tuple(self.kernels.libraries))
+            except RuntimeError:
+                if s.solver == "fatrop":
+                    raise
+                return
+            oracle = ca.external("nlp", str(library))
+            structure = {"structure_detection": "manual", "N": L.knots, "nx": [L.nx] * (L.knots + 1),
+                         "nu": [L.n] * L.knots + [0], "ng": self._stage_ng, **common}
+            options = {"print_level": 0, "tolerance": FATROP_TOLERANCE, "max_iter": s.max_iterations}
+            self.fatrop = ca.nlpsol("ocp_fatrop", "fatrop", oracle, {**structure, "fatrop": options})
+            self.fatrop_warm = ca.nlpsol("ocp_fatrop_warm", "fatrop", oracle,
+                                         {**structure, "fatrop": {**options, **FATROP_WARM_START_OPTIONS}})
 
     def _initial_guess(self, goal_q: np.ndarray) -> np.ndarray:
-        nq, n, N = self._shapes
+        """Minimum-jerk arm motion from the start to the target configuration, base held."""
+        L = self.layout
+        N = L.knots
         duration = self.settings.duration_s or 4.0
         tau = np.linspace(0.0, 1.0, N + 1)
         shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
         rate = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
         arm_q = self.robot.arm_q_indices
         delta = goal_q[arm_q] - self.start_q[arm_q]
-        Q = np.tile(self.start_q[:, None], (1, N + 1))
-        Q[arm_q, :] += delta[:, None] * shape[None, :]
-        V = delta[:, None] * rate[None, :]
-        A = np.diff(V, axis=1) / (duration / N)
-        parts = [Q.ravel(order="F"), V.ravel(order="F"), A.ravel(order="F")]
-        if self.settings.duration_s is None:
-            parts.append(np.array([duration]))
-        return np.concatenate(parts)
+        Q = np.tile(self.start_q, (N + 1, 1))
+        Q[:, arm_q] += shape[:, None] * delta[None, :]
+        V = rate[:, None] * delta[None, :]
+        A = np.diff(V, axis=0) / (duration / N)
+        return L.pack(Q, V, A, duration)
 
     # --- solving ----------------------------------------------------------------
 
     def _target_vector(self, goal: Goal) -> np.ndarray:
         values = [np.array([goal.joints[i] for i in goal.joints], dtype=float)]
         values += [np.asarray(goal.positions[f], dtype=float) for f in goal.positions]
-        return np.concatenate(values) if values else np.zeros(0)
+        return np.concatenate(values)
 
     def solve(self, warm_start: Plan | None = None, goal: Goal | None = None) -> Plan:
-        """Solve from the minimum-jerk guess, or from ``warm_start``'s decision and
-        multipliers (IPOPT's warm-start mode).  ``goal`` replaces the targets' values
-        (same joints and frames as at build time) without rebuilding."""
+        """Solve from the minimum-jerk guess, or from ``warm_start``'s decision (and, for
+        IPOPT, its multipliers).  ``goal`` replaces the targets' values (same joints and
+        frames as at build time) without rebuilding."""
         if goal is not None:
             if (tuple(goal.joints), tuple(goal.positions)) != self._goal_keys:
                 raise ValueError(f"goal targets {tuple(goal.joints)}, {tuple(goal.positions)}: this OCP was "
                                  f"built for {self._goal_keys}")
-            self.parameters = self._target_vector(goal)
-        args = dict(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.parameters)
-        solver = self.solver
-        if warm_start is not None and warm_start.decision.size == self.x0.size:
-            args["x0"] = warm_start.decision
-            if warm_start.multipliers is not None and self.warm_solver is not None:
-                args["lam_x0"], args["lam_g0"] = warm_start.multipliers
-                solver = self.warm_solver
-        started = time.perf_counter()
-        try:
-            result = solver(**args)
-        except RuntimeError as error:
-            return self._failed(f"IPOPT raised: {error}", time.perf_counter() - started)
+            targets = self._target_vector(goal)
+            self.parameters = np.concatenate([targets, self.parameters[targets.size:]])
+        warm = warm_start is not None and warm_start.decision.size == self.x0.size
+        args = dict(x0=warm_start.decision if warm else self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                    ubg=self.ubg, p=self.parameters)
+        attempts: list[str] = []
+        iterations, started = 0, time.perf_counter()
+        result, solver_name = None, "ipopt"
+        if self.fatrop is not None:
+            solver = self.fatrop_warm if warm else self.fatrop
+            result, stats = self._run(solver, args)
+            iterations += int(stats.get("iter_count", 0))
+            attempts.append(f"fatrop: {stats.get('return_status', 'exception')}")
+            solver_name = "fatrop"
+            if not (result is not None and stats.get("success", False)):
+                result = None
+        if result is None:
+            solver = self.ipopt
+            ipopt_args = dict(args)
+            if warm and warm_start.multipliers is not None and self.ipopt_warm is not None and not attempts:
+                ipopt_args["lam_x0"], ipopt_args["lam_g0"] = warm_start.multipliers
+                solver = self.ipopt_warm
+            elif attempts:
+                ipopt_args["x0"] = self.x0
+            result, stats = self._run(solver, ipopt_args)
+            iterations += int(stats.get("iter_count", 0))
+            attempts.append(f"ipopt: {stats.get('return_status', 'exception')}")
+            solver_name = "ipopt" if len(attempts) == 1 else "fatrop, then ipopt"
         elapsed = time.perf_counter() - started
-        stats = solver.stats()
+        return_status = "; ".join(attempts)
+        solver_stats = SolverStats(solver_name, iterations, elapsed, self.build_time_s, return_status)
+        if result is None:
+            return self._plan(self.x0, PlanStatus.FAILED, f"solver raised: {return_status}",
+                              self.limit_reports(self.x0), solver_stats)
         x = self._round_duration(np.asarray(result["x"]).ravel())
         limits = self.limit_reports(x)
-        return_status = str(stats.get("return_status", "unknown"))
         violated = [limit for limit in limits if not limit.ok]
-        equality_error = float(np.max(np.abs(np.asarray(result["g"]).ravel()[:self._n_equalities()]), initial=0.0))
+        equality_error = float(np.max(np.abs(np.asarray(result["g"]).ravel()[self.lbg == self.ubg]
+                                             - self.lbg[self.lbg == self.ubg]), initial=0.0))
         if stats.get("success", False) and not violated and equality_error < 1e-5:
             status, message = PlanStatus.OK, "every named limit holds at the knots"
         else:
             status = PlanStatus.INFEASIBLE
             binding = (", ".join(limit.describe() for limit in violated)
                        or f"end conditions (error {equality_error:.3g})")
-            message = f"IPOPT: {return_status}; limits not met: {binding}"
+            message = f"{return_status}; limits not met: {binding}"
         multipliers = (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
-        return self._plan(x, status, message, limits,
-                          SolverStats("ipopt", int(stats.get("iter_count", 0)), elapsed, self.build_time_s,
-                                      return_status), multipliers)
+        return self._plan(x, status, message, limits, solver_stats, multipliers)
+
+    @staticmethod
+    def _run(solver: ca.Function, args: dict[str, object]) -> tuple[dict | None, dict]:
+        try:
+            result = solver(**args)
+        except RuntimeError as error:
+            return None, {"return_status": f"raised {error}"}
+        return result, solver.stats()
 
     def _round_duration(self, x: np.ndarray) -> np.ndarray:
         """Minimum time: stretch the solution to the next multiple of the rig's sampling
         period (so the 10 ms controllers and the 1 ms checks see whole samples):
         same path, rates scaled by c = T/T', accelerations by c²."""
-        if self.settings.duration_s is not None:
+        if not self.layout.free_time:
             return x
         period = self.rig.sample_period_s
-        nq, n, N = self._shapes
         duration = float(x[-1])
         rounded = period * np.ceil(duration / period - 1e-9)
         c = duration / rounded
-        x = x.copy()
-        v_slice = slice(nq * (N + 1), (nq + n) * (N + 1))
-        a_slice = slice((nq + n) * (N + 1), (nq + n) * (N + 1) + n * N)
-        x[v_slice] *= c
-        x[a_slice] *= c * c
-        x[-1] = rounded
-        return x
-
-    def _n_equalities(self) -> int:
-        return int(np.sum(self.lbg == self.ubg))
-
-    def _failed(self, message: str, elapsed: float) -> Plan:
-        return self._plan(self.x0, PlanStatus.FAILED, message, self.limit_reports(self.x0),
-                          SolverStats("ipopt", 0, elapsed, self.build_time_s, "exception"))
+        Q, V, A = self.layout.unpack(x)
+        return self.layout.pack(Q, V * c, A * c * c, rounded)
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """Knot configurations (N+1, nq), arm rates (N+1, n), accelerations (N, n), duration (s)."""
-        nq, n, N = self._shapes
-        Q = x[:nq * (N + 1)].reshape(N + 1, nq)
-        V = x[nq * (N + 1):(nq + n) * (N + 1)].reshape(N + 1, n)
-        A = x[(nq + n) * (N + 1):(nq + n) * (N + 1) + n * N].reshape(N, n)
-        duration = float(x[-1]) if self.settings.duration_s is None else float(self.settings.duration_s)
+        Q, V, A = self.layout.unpack(x)
+        duration = float(x[-1]) if self.layout.free_time else float(self.settings.duration_s)
         return Q, V, A, duration
 
     def limit_reports(self, x: np.ndarray) -> tuple[LimitReport, ...]:
         """The worst value of every named constraint at the decision ``x``."""
         values = self._report_fn(x)
         values = values if isinstance(values, (list, tuple)) else [values]
-        reports = []
-        for c, value in zip(self._constraints, values):
-            value = np.asarray(value)
-            lower = c.lower if c.lower.ndim == 2 else c.lower[:, None]
-            upper = c.upper if c.upper.ndim == 2 else c.upper[:, None]
-            reports.append(worst_of(c.name, c.unit, value.T, lower.T, upper.T, c.labels))
-        return tuple(reports)
+        return tuple(worst_of(c.name, c.unit, np.asarray(value).T, c.lower[None, :], c.upper[None, :], c.labels)
+                     for c, value in zip(self._constraints, values))
 
     def _plan(self, x: np.ndarray, status: PlanStatus, message: str, limits: tuple[LimitReport, ...],
               solver: SolverStats, multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> Plan:
         Q, V_arm, A, duration = self.unpack(x)
-        N = self.settings.knots
-        t = np.linspace(0.0, duration, N + 1)
-        v_full = np.array(self.kernels.inverse_dynamics.map(N + 1)(
-            Q.T, V_arm.T, np.hstack([A.T, A[-1:].T]))[1]).T
+        t = np.linspace(0.0, duration, self.layout.knots + 1)
+        v_full = np.array(self.kernels.velocity.map(self.layout.knots + 1)(Q.T, V_arm.T)).T
         return Plan(status=status, message=message, t_knots=t, q_knots=Q, v_knots=v_full, a_arm=A,
                     limits=limits, solver=solver, decision=x, multipliers=multipliers)
-
-
-def _bounds(c: _Constraint, bound: np.ndarray) -> np.ndarray:
-    rows, cols = c.expr.shape
-    full = np.broadcast_to(bound if bound.ndim == 2 else bound[:, None], (rows, cols))
-    return np.asarray(full, dtype=float).ravel(order="F")
 
 
 def tension_overshoot(damping_ratio: float) -> float:

@@ -59,9 +59,10 @@ from toppra.interpolator import AbstractGeometricPath
 
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionReachError
-from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
+from dynamics.symbolic import SymbolicModel, compile_function
 from planner.errors import InputError
 from planner.ocp import GIMBAL_CLEARANCE_M, rig_kinematics, tension_overshoot
+from planner.ocp_kernels import zero_momentum_dynamics
 from planner.pipeline import Setup
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
 from planner.trajectory import zero_momentum_inverse_dynamics
@@ -188,18 +189,7 @@ class PathKernel:
         sym = SymbolicModel(model0)
         n = len(robot.arm_joint_names)
         q, v_arm, a_arm = ca.SX.sym("q", model0.nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
-        if robot.floating:
-            mass = sym.crba()(q)
-            v_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ v_arm)
-            v = ca.vertcat(v_base, v_arm)
-            nle = sym.nonlinear_effects()(q, v)
-            a = ca.vertcat(-ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6]), a_arm)
-            tau = (mass @ a + nle)[6:]
-            qdot = configuration_rate(True, q, v)
-        else:
-            v_base, v, a = ca.SX(0, 1), v_arm, a_arm
-            tau = sym.rnea()(q, v, a)
-            qdot = v
+        v_base, v, a, tau, qdot = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
         g, g_dot, g_ddot, sigma, sigma_dot, sigma_ddot, force = rig_kinematics(sym, robot, arms, q, v_arm, a_arm,
                                                                                qdot)
         outputs = [tau, v_base, ca.vec(g), ca.vec(g_dot), ca.vec(g_ddot), sigma, sigma_dot, sigma_ddot, force]

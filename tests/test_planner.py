@@ -135,7 +135,7 @@ def test_the_ocp_can_be_inspected_before_solving():
     setup = make_setup(load_scenario("single-arm-reach"))
     ocp = build_ocp(setup)
     n, knots = 6, setup.scenario.knots
-    assert ocp.n_variables == (6 + n) * (knots + 1) + n * knots
+    assert ocp.n_variables == (6 + 3 * n) * knots + 6 + 2 * n   # stages (q, v, previous a | a), last (q, v, a)
     assert ocp.lbg.size == ocp.n_constraints and np.all(ocp.lbg <= ocp.ubg)
     effort = setup.robot.model.effortLimit
     assert np.all(ocp.torque_bound == effort - setup.scenario.limits.gravity_margin_Nm)

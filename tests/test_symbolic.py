@@ -5,6 +5,7 @@ from __future__ import annotations
 import pathlib
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -12,7 +13,14 @@ import pytest
 from dynamics.params import RigParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
 from dynamics.suspension import suspension_arms
-from dynamics.symbolic import FrameNotFoundError, SymbolicModel, UnsupportedJointError, compile_function
+from dynamics.symbolic import (
+    FrameNotFoundError,
+    SymbolicModel,
+    UnsupportedJointError,
+    compile_function,
+    compiled_bundle,
+    compiled_library,
+)
 
 TOLERANCE = 1e-9
 """Absolute agreement required with numeric Pinocchio."""
@@ -292,3 +300,22 @@ def test_compile_reports_compiler_failure(tmp_path: pathlib.Path) -> None:
     fun = SymbolicModel(build_planar_two_link()).com()
     with pytest.raises(RuntimeError, match="gcc"):
         compile_function(fun, cache_dir=tmp_path, opt="--no-such-gcc-flag")
+
+
+def test_a_bundle_calling_a_compiled_kernel_matches_its_graph(tmp_path: pathlib.Path) -> None:
+    """An MX graph that maps a compiled kernel and its Jacobian, compiled into one library
+    linked against the kernel's, evaluates as the graph does; the library is cached."""
+    model = build_planar_two_link()
+    rnea = SymbolicModel(model).rnea()
+    kernel_path = compiled_library(rnea, cache_dir=tmp_path, with_jacobian=True)
+    kernel = ca.external(rnea.name(), str(kernel_path))
+    q, v, a = ca.MX.sym("q", model.nq, 3), ca.MX.sym("v", model.nv, 3), ca.MX.sym("a", model.nv, 3)
+    jac = kernel.jacobian().map(3)(q, v, a, ca.MX(model.nv, 3))[2]
+    graph = ca.Function("graph", [q, v, a], [ca.sumsqr(kernel.map(3)(q, v, a)), ca.densify(jac)])
+    path = compiled_bundle([graph], "bundle", libraries=(kernel_path,), cache_dir=tmp_path)
+    assert compiled_bundle([graph], "bundle", libraries=(kernel_path,), cache_dir=tmp_path) == path
+    bundle = ca.external("graph", str(path))
+    states = _random_states(model)[:3]
+    args = [np.column_stack([getattr(s, name) for s in states]) for name in ("q", "v", "a")]
+    for got, expected in zip(bundle(*args), graph(*args)):
+        _assert_close(got, np.asarray(expected))
