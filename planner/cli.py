@@ -60,7 +60,7 @@ def _plan(args: argparse.Namespace) -> int:
         raise InputError(f"--warm-start {args.warm_start}: its plan has {warm.decision.size} decision variables, "
                          f"this problem {ocp.n_variables}: same robot, knots and duration mode needed")
     plan = ocp.solve(warm_start=warm)
-    _progress(3, total, f"IPOPT: {plan.solver.return_status}, {plan.solver.iterations} iterations, "
+    _progress(3, total, f"{plan.solver.return_status}, {plan.solver.iterations} iterations, "
                         f"{plan.solver.solve_time_s:.2f} s; plan {plan.status.value}")
     if not plan.feasible:
         report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message)
@@ -176,7 +176,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.add_argument("--warm-start", metavar="RUN_DIR", help="start IPOPT from the solution of an earlier run")
+    p.add_argument("--warm-start", metavar="RUN_DIR", help="start the solver from the solution of an earlier run")
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")

@@ -621,7 +621,8 @@ class OCP:
             solver = self.fatrop_warm if warm else self.fatrop
             result, stats = self._run(solver, args)
             iterations += int(stats.get("iter_count", 0))
-            attempts.append(f"fatrop: {stats.get('return_status', 'exception')}")
+            attempts.append("fatrop: converged" if stats.get("success", False)
+                            else f"fatrop: return flag {stats.get('return_status', 'exception')}")
             solver_name = "fatrop"
             if not (result is not None and stats.get("success", False)):
                 result = None

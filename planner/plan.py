@@ -110,7 +110,7 @@ class Plan:
     - limits: the worst value of every named constraint at the knots.
     - solver: statistics of the solve.
     - decision: the raw decision vector (for warm starts).
-    - multipliers: IPOPT's bound and constraint multipliers (lam_x, lam_g), for warm starts.
+    - multipliers: the solver's bound and constraint multipliers (lam_x, lam_g), for warm starts.
     """
 
     status: PlanStatus
