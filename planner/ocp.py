@@ -111,9 +111,9 @@ class OCPSettings:
     for minimum time; "fatrop"; "ipopt"."""
     hessian_approximation: str = "auto"
     """"auto" (Gauss-Newton for a fixed duration, L-BFGS for minimum time),
-    "gauss-newton" or "limited-memory" (IPOPT only).  Minimum time makes limits
-    active, whose curvature Gauss-Newton leaves out: L-BFGS took 42 iterations
-    (1.7 s) on the dual-arm minimum-time reach, Gauss-Newton 64 (6.5 s)."""
+    "gauss-newton" (fixed duration only) or "limited-memory" (IPOPT only).  Minimum
+    time makes limits active, whose curvature Gauss-Newton leaves out: L-BFGS took 42
+    iterations (1.7 s) on the dual-arm minimum-time reach, Gauss-Newton 64 (6.5 s)."""
     compile_kernels: bool = True
 
 
@@ -234,6 +234,9 @@ class OCP:
         if settings.hessian_approximation not in ("auto", "gauss-newton", "limited-memory"):
             raise ValueError(f"OCPSettings.hessian_approximation = {settings.hessian_approximation!r}: allowed "
                              f"'auto', 'gauss-newton', 'limited-memory'")
+        if settings.duration_s is None and settings.hessian_approximation == "gauss-newton":
+            raise ValueError("OCPSettings.hessian_approximation = 'gauss-newton': minimum time (duration None) "
+                             "allows 'auto' or 'limited-memory'")
         started = time.perf_counter()
         self.robot, self.arms, self.rig, self.settings = robot, arms, rig, settings
         self.start_q = np.asarray(start_q, dtype=float)
@@ -535,12 +538,11 @@ class OCP:
         """fatrop (a compiled library of the NLP functions) where the problem allows it,
         IPOPT otherwise and as the fallback."""
         s, L = self.settings, self.layout
-        quasi_newton = s.hessian_approximation == "limited-memory" or (L.free_time and
-                                                                       s.hessian_approximation == "auto")
+        quasi_newton = s.hessian_approximation == "limited-memory" or L.free_time
         common = {"print_time": False, "calc_lam_p": False}
         ipopt = {**common, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": s.max_iterations,
                  "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4}
-        if quasi_newton or L.free_time:
+        if quasi_newton:
             ipopt["ipopt.hessian_approximation"] = "limited-memory"
         else:
             d = self._derivatives

@@ -101,3 +101,8 @@ def test_a_solve_that_does_not_converge_is_never_feasible():
 def test_unknown_solver_is_refused():
     with pytest.raises(ValueError, match=r"OCPSettings.solver = 'snopt'.*'fatrop'"):
         _ocp("two-link-point-to-point", solver="snopt")
+
+
+def test_gauss_newton_is_refused_for_minimum_time():
+    with pytest.raises(ValueError, match=r"hessian_approximation = 'gauss-newton'.*'limited-memory'"):
+        _ocp("two-link-point-to-point", duration_s=None, hessian_approximation="gauss-newton")
