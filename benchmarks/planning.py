@@ -55,59 +55,22 @@ def _shift_overrides(scenario: Any) -> list[str]:
     return overrides
 
 
-def _manual_build(scenario: Any) -> Any:
-    """The OCP of ``scenario`` built as planner.pipeline would (when that helper is absent)."""
-    from dynamics.testbed import suspension_for
-    from planner.ocp import ConstantAccelerationCollocation, Goal, OCPSettings
-    from planner.problem import resolve_targets, robot_arms
-
-    robot = scenario.robot_model()
-    rig = scenario.rig_params()
-    arms = suspension_for(robot, rig)
-    targets = resolve_targets(scenario, robot)
-    joints: dict[int, float] = {}
-    positions: dict[str, np.ndarray] = {}
-    names = list(robot.arm_joint_names)
-    for arm in robot_arms(robot):
-        goal = scenario.goal.get(arm.name)
-        if goal is not None and goal.position_m is not None:
-            positions[arm.ee_frame] = np.array(goal.position_m, dtype=float)
-        else:   # joint goal, or the last waypoint's joints
-            q_goal = targets.goal_q[robot.arm_q_indices]
-            for name in arm.joint_names:
-                joints[names.index(name)] = float(q_goal[names.index(name)])
-    limits, weights = scenario.limits, scenario.weights
-    settings = OCPSettings(duration_s=scenario.duration_s, knots=scenario.knots,
-                           torque_scale=limits.torque_scale, speed_scale=limits.speed_scale,
-                           gravity_margin_Nm=limits.gravity_margin_Nm, inclination_rad=limits.inclination_rad,
-                           weight_effort=weights.effort, weight_base_attitude=weights.base_attitude,
-                           weight_smoothness=weights.smoothness)
-    return ConstantAccelerationCollocation().build(robot, arms, rig, settings, targets.start_q,
-                                                   Goal(joints=joints, positions=positions), targets.goal_q)
-
-
 def build_ocp(scenario: Any) -> tuple[Any, str, float, float]:
-    """The scenario's OCP, how it was built (``planner.pipeline`` if present), and the seconds
-    spent on the set-up (models, target IK) and on the OCP build (kernels, NLP, IPOPT instance)."""
-    try:
-        from planner import pipeline  # type: ignore[attr-defined]
-    except ImportError:
-        pipeline = None
-    if pipeline is not None and hasattr(pipeline, "build_ocp") and hasattr(pipeline, "make_setup"):
-        started = time.perf_counter()
-        setup = pipeline.make_setup(scenario)
-        built = time.perf_counter()
-        ocp = pipeline.build_ocp(setup)
-        return ocp, "planner.pipeline.build_ocp", built - started, time.perf_counter() - built
+    """The scenario's OCP, how it was built, and the seconds spent on the set-up (models,
+    target IK) and on the OCP build (kernels, NLP, solver instances)."""
+    from planner import pipeline
+
     started = time.perf_counter()
-    ocp = _manual_build(scenario)
-    return ocp, "benchmarks (planner.pipeline absent)", float("nan"), time.perf_counter() - started
+    setup = pipeline.make_setup(scenario)
+    built = time.perf_counter()
+    ocp = pipeline.build_ocp(setup)
+    return ocp, "planner.pipeline.build_ocp", built - started, time.perf_counter() - built
 
 
 def _timed_build(scenario: Any) -> tuple[Any, str, float]:
     """OCP, how built, seconds of set-up + build."""
     ocp, how, setup_s, build_s = build_ocp(scenario)
-    return ocp, how, (0.0 if setup_s != setup_s else setup_s) + build_s
+    return ocp, how, setup_s + build_s
 
 
 def _solve(ocp: Any, warm: Any = None) -> tuple[Any, float]:
@@ -132,7 +95,7 @@ def bench_scenario(name: str) -> dict[str, Any]:
 
     scenario = load_scenario(name)
     ocp, how, setup_s, ocp_first = build_ocp(scenario)
-    first_build = (0.0 if setup_s != setup_s else setup_s) + ocp_first
+    first_build = setup_s + ocp_first
     _, _, second_build = _timed_build(scenario)
     cold, cold_wall = _solve(ocp)
     warm_same, warm_same_wall = _solve(ocp, cold)

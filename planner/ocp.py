@@ -370,7 +370,6 @@ class OCP:
         self.lbx, self.ubx = self._variable_bounds()
         self.nlp = {"x": X, "f": objective, "g": g, "p": P}
         self.n_variables, self.n_constraints = X.numel(), g.numel()
-        self._stages = stages
         if not L.free_time:
             self._derivatives = self._gauss_newton(X, P, g, objective, stages, starts, ends,
                                                    c_effort * np.sqrt(float(h)), c_smooth * np.sqrt(float(h)),
@@ -399,7 +398,6 @@ class OCP:
         friction = (1.0 - loop.friction_compensation) * loop.pulley_friction_N
         nominal = self.nominal_tensions
         room = np.minimum(rig.wires.usable_max_N - nominal, nominal - rig.wires.usable_min_N) - friction
-        self._tension_bounds = (nominal - room, nominal + room)
         interval_lo = np.concatenate([-torque, -np.tile(p.acceleration_limits, ns), -np.tile(p.force_limits, ns),
                                       nominal - room])
         interval_hi = np.concatenate([torque, np.tile(p.acceleration_limits, ns), np.tile(p.force_limits, ns),
@@ -428,26 +426,23 @@ class OCP:
         wires = list(robot.gimbal_frames)
         i_acc, i_force, i_tension = n, n + ns, n + 2 * ns
         j_speed, j_z, j_incl = ns, 2 * ns, 2 * ns + nw
-
-        def rows(block, a, b):
-            return block[a:b, :]
         return [
-            _Constraint("dd_torque", "N·m", rows(both, 0, n), -torque, torque, names),
+            _Constraint("dd_torque", "N·m", both[0:n, :], -torque, torque, names),
             _Constraint("joint_speed", "rad/s", V, -speed, speed, names),
             _Constraint("joint_position", "rad", Q[arm_q.tolist(), :], model.lowerPositionLimit[arm_q],
                         model.upperPositionLimit[arm_q], names),
-            _Constraint("suspension_range", "rad|m", rows(knots, 0, ns), knot_lo[:ns], knot_hi[:ns], labels),
-            _Constraint("suspension_speed", "rad/s|m/s", rows(knots, j_speed, j_z), knot_lo[j_speed:j_z],
+            _Constraint("suspension_range", "rad|m", knots[0:ns, :], knot_lo[:ns], knot_hi[:ns], labels),
+            _Constraint("suspension_speed", "rad/s|m/s", knots[j_speed:j_z, :], knot_lo[j_speed:j_z],
                         knot_hi[j_speed:j_z], labels),
-            _Constraint("suspension_acceleration", "rad/s²|m/s²", rows(both, i_acc, i_force),
+            _Constraint("suspension_acceleration", "rad/s²|m/s²", both[i_acc:i_force, :],
                         interval_lo[i_acc:i_force], interval_hi[i_acc:i_force], labels),
-            _Constraint("suspension_force", "N·m|N", rows(both, i_force, i_tension), interval_lo[i_force:i_tension],
+            _Constraint("suspension_force", "N·m|N", both[i_force:i_tension, :], interval_lo[i_force:i_tension],
                         interval_hi[i_force:i_tension], labels),
-            _Constraint("gimbal_below_suspension", "m", rows(knots, j_z, j_incl), knot_lo[j_z:j_incl],
+            _Constraint("gimbal_below_suspension", "m", knots[j_z:j_incl, :], knot_lo[j_z:j_incl],
                         knot_hi[j_z:j_incl], wires),
-            _Constraint("wire_inclination", "rad", rows(knots, j_incl, j_incl + nw), knot_lo[j_incl:],
+            _Constraint("wire_inclination", "rad", knots[j_incl:j_incl + nw, :], knot_lo[j_incl:],
                         knot_hi[j_incl:], wires),
-            _Constraint("wire_tension", "N", rows(both, i_tension, i_tension + nw), interval_lo[i_tension:],
+            _Constraint("wire_tension", "N", both[i_tension:i_tension + nw, :], interval_lo[i_tension:],
                         interval_hi[i_tension:], wires),
         ]
 
@@ -508,7 +503,7 @@ class OCP:
             grads.append(gradient)
             jac_blocks.append(ca.vertcat(*stages[k].jacobians))
             vjp_parts.append(stages[k].vector_jacobian(lam, lam_f))
-            effort_parts.append(stages[k].vector_jacobian(ca.MX.zeros(count), ca.MX(1.0)))
+            effort_parts.append(stages[k].vector_jacobian(ca.MX(count, 1), ca.MX(1.0)))
             if k < N:
                 rows_next += list(range(offset, offset + nx))
                 cols_next += list(range((k + 1) * nw, (k + 1) * nw + nx))

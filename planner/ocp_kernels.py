@@ -90,9 +90,7 @@ class PointKernels:
         model0 = robot.model.copy()
         model0.gravity = pin.Motion.Zero()
         self.sym = sym = SymbolicModel(model0)
-        self.robot = robot
         nq, n = model0.nq, len(robot.arm_joint_names)
-        self.nq, self.n = nq, n
         q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
         z = ca.vertcat(q, v_arm, a_arm)
         v_base, v, _, tau, qdot = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
