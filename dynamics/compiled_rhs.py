@@ -38,11 +38,12 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from dynamics import symbolic
+from dynamics import codegen
+from dynamics.codegen import compile_function
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import SymbolicModel, compile_function, configuration_rate
+from dynamics.symbolic import SymbolicModel, configuration_rate
 
 __all__ = ["CompiledKernel", "KernelCall", "GroundKernels", "SpaceKernels", "ground_kernels",
            "space_kernels", "SPACE_CHUNK_STEPS", "IK_DIFFERENCE_STEP"]
@@ -76,7 +77,7 @@ class CompiledKernel:
         self.external = compile_function(fun, cache_dir=cache_dir, opt=_OPT)
         self.native = None
         self.work = (0, 0, 0, 0)
-        path = symbolic.compiled_library(fun, cache_dir, _OPT)
+        path = codegen.compiled_library(fun, cache_dir, _OPT)
         try:
             library = ctypes.CDLL(str(path))
             native = getattr(library, self.name)

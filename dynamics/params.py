@@ -283,6 +283,23 @@ class TensionLoopParams:
         if not 0.0 <= self.friction_compensation <= 1.0:
             _fail(self, "friction_compensation", self.friction_compensation, "must be in [0, 1]")
 
+    @property
+    def residual_friction_N(self) -> float:
+        """Pulley friction left after compensation, in N (reflected to the wire)."""
+        return (1.0 - self.friction_compensation) * self.pulley_friction_N
+
+    @property
+    def overshoot(self) -> float:
+        """Peak of the loop's step response relative to its final value (-)."""
+        zeta = min(self.damping_ratio, 0.999999)
+        return 1.0 + math.exp(-zeta * math.pi / math.sqrt(1.0 - zeta**2))
+
+    @property
+    def ripple_gain_kg(self) -> float:
+        """Worst tension ripple per unit pay-out acceleration, in N/(m/s²) = kg: the
+        effective mass times the overshoot (the planner's tension model)."""
+        return self.effective_mass_kg * self.overshoot
+
 
 @dataclass(frozen=True)
 class SuspensionArmParams:
@@ -378,6 +395,8 @@ class RigParams:
     - wires, tension_loop, suspension_arm: see their classes.
     - mount_left, mount_right: placement of each suspension frame in W; assumed
       0.45 m behind the shoulder points so that φ_L1 stays near 0.
+    - gimbal_clearance_m: least height of a suspension point above its gimbal in m;
+      assumed (wire, gimbal and sensor need 0.10 m).
     """
 
     gravity_m_s2: float = STANDARD_GRAVITY
@@ -388,10 +407,12 @@ class RigParams:
     suspension_arm: SuspensionArmParams = field(default_factory=SuspensionArmParams)
     mount_left: SuspensionMount = field(default_factory=lambda: SuspensionMount(0.0, 0.3))
     mount_right: SuspensionMount = field(default_factory=lambda: SuspensionMount(0.0, -0.3))
+    gimbal_clearance_m: float = 0.10
 
     def __post_init__(self) -> None:
         _check_finite(self)
         _check_positive(self, "gravity_m_s2", "sample_period_s", "suspension_height_m")
+        _check_non_negative(self, "gimbal_clearance_m")
 
 
 @dataclass(frozen=True)

@@ -27,24 +27,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from dynamics.errors import FrameNotFoundError
 from dynamics.params import ArmParams, BaseParams, RobotParams, TwoLinkParams
 
 ARM_NAMES = ("left", "right")
 ARM_JOINTS = ("J1", "J2", "J3", "J4", "J5", "J6")
 GIMBALS = ("gimbal_J3", "gimbal_J5")
 _AXES = {"J1": "0 0 1", "J2": "0 1 0", "J3": "0 1 0", "J4": "1 0 0", "J5": "0 1 0", "J6": "1 0 0"}
-
-
-class FrameNotFoundError(KeyError):
-    """A frame name the model does not have; the message lists the valid names."""
-
-    def __init__(self, name: str, valid: Iterable[str]):
-        self.name = name
-        self.valid = tuple(valid)
-        super().__init__(f"frame {name!r} not in the model; valid frames: {', '.join(self.valid)}")
-
-    def __str__(self) -> str:
-        return str(self.args[0])
 
 
 @dataclass(frozen=True)

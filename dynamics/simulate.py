@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from dynamics.errors import UnsupportedJointError
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import LIMIT_TOLERANCE, SuspensionArm
@@ -257,7 +258,6 @@ def _series_on_grid(series: TorqueSeries, grid: np.ndarray, padding: int) -> np.
 
 def _compiled_or_none(build: Callable[[], object]) -> object | None:
     """The compiled kernels, or None (with a warning) where they cannot be built."""
-    from dynamics.symbolic import UnsupportedJointError
     try:
         return build()
     except (RuntimeError, UnsupportedJointError, OSError) as error:

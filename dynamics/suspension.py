@@ -45,6 +45,7 @@ import casadi
 import numpy as np
 import pinocchio as pin
 
+from dynamics.errors import SuspensionReachError
 from dynamics.params import STANDARD_GRAVITY, RigParams, SuspensionArmParams, SuspensionMount
 
 ARM_NAMES = ("left", "right")
@@ -59,28 +60,6 @@ CARRIAGE_SIDE_M = 0.1
 
 LIMIT_TOLERANCE = 1e-9
 """Slack (rad or m) allowed beyond a joint range before IK raises, for round-off at a bound."""
-
-
-class SuspensionReachError(ValueError):
-    """A suspension point cannot be placed where asked.
-
-    Attributes: ``arm`` ("left"/"right"), ``point`` (1 or 2), ``joint`` (full joint
-    name), ``value`` and ``bound`` (for an offset-circle failure: the distance r from
-    the revolute axis and the offset C, in m; for a range failure: the joint value
-    and the violated bound, rad or m), ``excess`` (> 0, same unit) and ``sample``
-    (index in a series, or None).
-    """
-
-    def __init__(self, message: str, *, arm: str, point: int, joint: str, value: float,
-                 bound: float, excess: float, sample: int | None = None) -> None:
-        super().__init__(message)
-        self.arm = arm
-        self.point = point
-        self.joint = joint
-        self.value = value
-        self.bound = bound
-        self.excess = excess
-        self.sample = sample
 
 
 @dataclass(frozen=True)

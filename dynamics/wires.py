@@ -19,6 +19,7 @@ import osqp
 import pinocchio as pin
 from scipy import sparse
 
+from dynamics.errors import AllocationError
 from dynamics.params import TensionLoopParams, WireParams
 from dynamics.robot import RobotModel
 
@@ -184,7 +185,7 @@ class TensionAllocator:
         result = solver.solve(raise_error=False)
         status = str(result.info.status)
         if result.x is None or not np.all(np.isfinite(result.x)):
-            raise RuntimeError(f"tension allocation QP failed: OSQP status {status!r}")
+            raise AllocationError(f"tension allocation QP failed: OSQP status {status!r}", str(status))
         tensions = np.clip(result.x, self.lower_N, self.upper_N)
         return TensionAllocation(tensions_N=tensions, residual_torque_Nm=n_matrix @ tensions - gravity_torque_Nm,
                                  status=status)

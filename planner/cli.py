@@ -12,9 +12,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from dynamics.errors import SuspensionReachError
 from dynamics.params import RigParams, RobotParams, newton_to_kgf
 from dynamics.robot import dual_arm_urdf, space_robot
-from dynamics.suspension import SuspensionReachError
 from planner.errors import InputError
 from planner.plan import LimitReport, PlanStatus
 
@@ -40,8 +40,9 @@ def _plots(run_dir: Path) -> list[Path]:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
+    from planner.pipeline import build_ocp, make_setup
     from planner.problem import load_scenario
+    from planner.rig import plan_rig_schedule
     from planner.run import check_out_dir, load_plan, report_dict, write_run
     from planner.verify import verify
 
@@ -89,9 +90,10 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from planner.pipeline import make_setup, plan_rig_schedule
     from planner.problem import load_scenario
+    from planner.rig import plan_rig_schedule
     from planner.run import load_plan
+    from planner.setup import make_setup
     from planner.verify import verify
 
     run_dir = Path(args.run_dir)

@@ -48,19 +48,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from dynamics.codegen import compiled_bundle
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import compiled_bundle
 from dynamics.wires import constant_tensions
-from planner.ocp_kernels import PointKernels, rig_kinematics
+from planner.ocp_kernels import PointKernels
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
 
-__all__ = ["GIMBAL_CLEARANCE_M", "OCP", "ConstantAccelerationCollocation", "Goal", "OCPSettings",
-           "rig_kinematics", "tension_overshoot"]
-
-GIMBAL_CLEARANCE_M = 0.10
-"""Least height of a suspension point above its gimbal, m; assumed (wire, gimbal and sensor)."""
+__all__ = ["OCP", "ConstantAccelerationCollocation", "Goal", "OCPSettings"]
 
 MIN_TIME_REGULARIZATION = 1e-3
 """Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
@@ -243,7 +239,7 @@ class OCP:
         self.goal = goal
         self.nominal_tensions = constant_tensions(robot, rig.gravity_m_s2).tensions_N
         loop = rig.tension_loop
-        self.tension_gain = loop.effective_mass_kg * tension_overshoot(loop.damping_ratio)
+        self.tension_gain = loop.ripple_gain_kg
         self.kernels = PointKernels(robot, arms, rig, self.nominal_tensions, self.tension_gain,
                                     settings.compile_kernels)
         n = len(robot.arm_joint_names)
@@ -395,7 +391,7 @@ class OCP:
         p = rig.suspension_arm
         nw = self.kernels.n_wires
         loop = rig.tension_loop
-        friction = (1.0 - loop.friction_compensation) * loop.pulley_friction_N
+        friction = loop.residual_friction_N
         nominal = self.nominal_tensions
         room = np.minimum(rig.wires.usable_max_N - nominal, nominal - rig.wires.usable_min_N) - friction
         interval_lo = np.concatenate([-torque, -np.tile(p.acceleration_limits, ns), -np.tile(p.force_limits, ns),
@@ -405,7 +401,7 @@ class OCP:
         knot_lo = np.concatenate([np.tile(p.lower, ns), -np.tile(p.speed_limits, ns), np.full(nw, -np.inf),
                                   np.full(nw, -np.inf)])
         knot_hi = np.concatenate([np.tile(p.upper, ns), np.tile(p.speed_limits, ns),
-                                  np.full(nw, rig.suspension_height_m - GIMBAL_CLEARANCE_M),
+                                  np.full(nw, rig.suspension_height_m - rig.gimbal_clearance_m),
                                   np.full(nw, self.settings.inclination_rad)])
         return interval_lo, interval_hi, knot_lo, knot_hi
 
@@ -698,8 +694,3 @@ class OCP:
         return Plan(status=status, message=message, t_knots=t, q_knots=Q, v_knots=v_full, a_arm=A,
                     limits=limits, solver=solver, decision=x, multipliers=multipliers)
 
-
-def tension_overshoot(damping_ratio: float) -> float:
-    """Peak of a second-order system's step response relative to its final value (-)."""
-    zeta = min(damping_ratio, 0.999999)
-    return 1.0 + float(np.exp(-zeta * np.pi / np.sqrt(1.0 - zeta**2)))

@@ -25,51 +25,14 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from dynamics.codegen import compiled_library
 from dynamics.params import RigParams
+from dynamics.rig_symbolic import rig_kinematics, zero_momentum_dynamics
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
-from dynamics.symbolic import SymbolicModel, compiled_library, configuration_rate
+from dynamics.symbolic import SymbolicModel
 
-__all__ = ["PointKernels", "rig_kinematics", "zero_momentum_dynamics"]
-
-
-def zero_momentum_dynamics(sym: SymbolicModel, robot: RobotModel, q: ca.SX, v_arm: ca.SX,
-                           a_arm: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """0 g motion of the robot driven by its arms: base velocity (6,) (empty for a fixed
-    base) from zero momentum, full velocity and acceleration (the base acceleration from
-    the base rows with no force on the base), arm torques (n,) N·m and dq/dt (nq,)."""
-    if not robot.floating:
-        return ca.SX(0, 1), v_arm, a_arm, sym.rnea()(q, v_arm, a_arm), v_arm
-    mass = sym.crba()(q)
-    v_base = -ca.solve(mass[:6, :6], mass[:6, 6:] @ v_arm)
-    v = ca.vertcat(v_base, v_arm)
-    nle = sym.nonlinear_effects()(q, v)
-    a = ca.vertcat(-ca.solve(mass[:6, :6], mass[:6, 6:] @ a_arm + nle[:6]), a_arm)
-    tau = (mass @ a + nle)[6:]
-    return v_base, v, a, tau, configuration_rate(True, q, v)
-
-
-def rig_kinematics(sym: SymbolicModel, robot: RobotModel, arms: tuple[SuspensionArm, ...], q: ca.SX,
-                   v_arm: ca.SX, a_arm: ca.SX, qdot: ca.SX) -> tuple[ca.SX, ...]:
-    """The rig along a motion, symbolically: gimbal positions ``g`` (3, nw) in W and
-    their rates and accelerations (directional derivatives along ``qdot`` and
-    ``a_arm``), the suspension joints that keep the wires vertical (closed-form IK),
-    their rates, accelerations and actuator efforts (suspension-arm RNEA), (4·ns,) each."""
-    g = ca.horzcat(*[sym.frame_position(f)(q) for f in robot.gimbal_frames])
-    state, rate_of_state = ca.vertcat(q, v_arm), ca.vertcat(qdot, a_arm)
-    g_dot = ca.jtimes(g, q, qdot)
-    g_ddot = ca.jtimes(g_dot, state, rate_of_state)
-    joints, rates, accelerations, efforts = [], [], [], []
-    for i, arm in enumerate(arms):
-        s = arm.inverse_kinematics_symbolic(g[:2, 2 * i], g[:2, 2 * i + 1])
-        s_dot = ca.jtimes(s, q, qdot)
-        s_ddot = ca.jtimes(s_dot, state, rate_of_state)
-        joints.append(s)
-        rates.append(s_dot)
-        accelerations.append(s_ddot)
-        efforts.append(SymbolicModel(arm.model).rnea()(s, s_dot, s_ddot))
-    return (g, g_dot, g_ddot, ca.vertcat(*joints), ca.vertcat(*rates), ca.vertcat(*accelerations),
-            ca.vertcat(*efforts))
+__all__ = ["PointKernels"]
 
 
 class PointKernels:

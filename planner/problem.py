@@ -50,9 +50,9 @@ from typing import Any, NoReturn
 import numpy as np
 import pinocchio as pin
 
+from dynamics.errors import SuspensionReachError
 from dynamics.params import RigParams, WireParams, kgf_to_newton
 from dynamics.robot import RobotModel, fixed_base_robot, load_urdf, single_arm, space_robot, two_link_arm
-from dynamics.suspension import SuspensionReachError
 from dynamics.testbed import suspension_for
 from dynamics.wires import gimbal_positions
 from planner.errors import OVERRIDE_FILE, ScenarioError, UnreachableTargetError

@@ -57,14 +57,14 @@ from scipy.interpolate import CubicSpline
 from toppra.constraint import DiscretizationType
 from toppra.interpolator import AbstractGeometricPath
 
+from dynamics.codegen import compile_function
+from dynamics.errors import SuspensionReachError
+from dynamics.rig_symbolic import rig_kinematics, zero_momentum_dynamics
 from dynamics.robot import RobotModel
-from dynamics.suspension import SuspensionReachError
-from dynamics.symbolic import SymbolicModel, compile_function
+from dynamics.symbolic import SymbolicModel
 from planner.errors import InputError
-from planner.ocp import GIMBAL_CLEARANCE_M, rig_kinematics, tension_overshoot
-from planner.ocp_kernels import zero_momentum_dynamics
-from planner.pipeline import Setup
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats, worst_of
+from planner.setup import Setup
 from planner.trajectory import zero_momentum_inverse_dynamics
 
 RIG_PERIOD_S = 0.01
@@ -375,8 +375,7 @@ def path_limits(setup: Setup, settings: RetimeSettings) -> PathLimits:
 def _tension_gain(setup: Setup) -> tuple[float, float]:
     """(m_eff·overshoot in kg, uncompensated pulley friction in N) of the OCP's ripple model."""
     loop = setup.rig.tension_loop
-    return (loop.effective_mass_kg * tension_overshoot(loop.damping_ratio),
-            (1.0 - loop.friction_compensation) * loop.pulley_friction_N)
+    return loop.ripple_gain_kg, loop.residual_friction_N
 
 
 class _TabulatedConstraint(toppra.constraint.LinearConstraint):
@@ -617,7 +616,7 @@ def sample_arm(plan: Plan, robot: RobotModel, t: np.ndarray) -> tuple[np.ndarray
 
 def certify(setup: Setup, kernel: PathKernel, plan: Plan, limits: PathLimits) -> Certificate:
     """Evaluate every family of ``limits`` (at its untightened bound) on the plan's 1 ms grid."""
-    from planner.pipeline import fine_times
+    from planner.setup import fine_times
     robot, rig = setup.robot, setup.rig
     t = fine_times(plan)
     q, v, a = sample_arm(plan, robot, t)
@@ -685,10 +684,10 @@ def check_path(model: PathModel, samples: int = 2001) -> None:
         except SuspensionReachError as error:
             k = int(error.sample or 0)
             raise InputError(f"the suspension arms cannot follow the path {where(k)}: {error}") from error
-    top = rig.suspension_height_m - GIMBAL_CLEARANCE_M
+    top = rig.suspension_height_m - rig.gimbal_clearance_m
     high = np.flatnonzero(np.any(g[:, :, 2] > top, axis=1))
     if high.size:
-        raise InputError(f"a gimbal rises above {top:.3f} m (clearance {GIMBAL_CLEARANCE_M} m below the "
+        raise InputError(f"a gimbal rises above {top:.3f} m (clearance {rig.gimbal_clearance_m} m below the "
                          f"suspension height) {where(int(high[0]))}")
 
 
@@ -861,9 +860,9 @@ def bare_toppra(setup: Setup, path: JointPath, gridpoints: int = 200,
 def load_source(source: Path) -> tuple[Setup, JointPath, dict[str, object]]:
     """Setup, path and a description of a RUN_DIR (its plan's path) or a WAYPOINTS.toml
     (scenario format: the path through start, waypoints and goal)."""
-    from planner.pipeline import make_setup
     from planner.problem import load_scenario
     from planner.run import load_plan
+    from planner.setup import make_setup
     source = Path(source)
     if source.is_dir():
         report, plan = load_plan(source)
@@ -893,7 +892,7 @@ def run_retime(source: Path, out: Path, force: bool, settings: RetimeSettings = 
     Returns the exit code (0 ok, 1 not certified or verification failed); raises InputError
     for bad input (exit 2).
     """
-    from planner.pipeline import plan_rig_schedule
+    from planner.rig import plan_rig_schedule
     from planner.run import check_out_dir, report_dict, write_run
     from planner.verify import verify
 

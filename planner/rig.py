@@ -25,7 +25,9 @@ from dynamics.robot import RobotModel
 from dynamics.simulate import SuspensionSchedule
 from dynamics.suspension import SuspensionArm
 from dynamics.wires import tension_loop_derivative
-from planner.trajectory import Samples
+from planner.plan import Plan
+from planner.setup import Setup, fine_times
+from planner.trajectory import Samples, sample_plan
 
 _IK_STEP_S = 1e-6
 
@@ -157,3 +159,9 @@ def _write(path: Path, header: list[str], rows: np.ndarray) -> Path:
         writer.writerow(header)
         writer.writerows([[f"{x:.9g}" for x in row] for row in rows])
     return path
+
+
+def plan_rig_schedule(setup: Setup, plan: Plan) -> RigSchedule:
+    """Rig schedule on the 1 ms grid (subsample with ``every(10)`` for the 10 ms controllers)."""
+    samples = sample_plan(plan, setup.robot, fine_times(plan))
+    return rig_schedule(samples, setup.robot, setup.arms, setup.rig, setup.nominal_tensions_N)

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import InputError
-from planner.pipeline import Setup
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats
 from planner.rig import RigSchedule, write_rig_csv
+from planner.setup import Setup
 from planner.trajectory import sample_plan
 from planner.verify import Verification, attitude_angle
 

@@ -20,10 +20,9 @@ import numpy as np
 import pinocchio as pin
 
 from dynamics.simulate import SimulationResult, TorqueSeries, simulate_ground, simulate_space
-from planner.ocp import GIMBAL_CLEARANCE_M
-from planner.pipeline import FINE_STEP_S, Setup, fine_times
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
+from planner.setup import FINE_STEP_S, Setup, fine_times
 from planner.trajectory import Samples, sample_plan
 
 TRACKING_STIFFNESS_S2 = 100.0
@@ -116,7 +115,7 @@ def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fin
         worst_of("suspension_force", "N·m|N", fine.suspension_force, -np.tile(p.force_limits, ns),
                  np.tile(p.force_limits, ns), joints, fine.t),
         worst_of("gimbal_below_suspension", "m", fine.gimbal_xyz[:, :, 2], -np.inf,
-                 rig.suspension_height_m - GIMBAL_CLEARANCE_M, wires, fine.t),
+                 rig.suspension_height_m - rig.gimbal_clearance_m, wires, fine.t),
         worst_of("wire_inclination", "rad", ground.wire_inclination, -np.inf, s.inclination_rad, wires, ground.t),
         worst_of("wire_tension", "N", ground.wire_tension, tension.usable_min_N, tension.usable_max_N, wires,
                  ground.t),

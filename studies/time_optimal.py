@@ -27,10 +27,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
+from planner.pipeline import build_ocp, make_setup
 from planner.plan import Plan
 from planner.problem import load_scenario
 from planner.retime import JointPath, PathKernel, RetimeSettings, bare_toppra, certify, path_limits, retime
+from planner.rig import plan_rig_schedule
 from planner.verify import verify
 from studies._common import main, save_figure
 

@@ -11,7 +11,7 @@ import pytest
 
 from planner.cli import main
 from planner.errors import InputError
-from planner.pipeline import build_ocp, make_setup, plan_rig_schedule
+from planner.pipeline import build_ocp, make_setup
 from planner.plan import PlanStatus, worst_of
 from planner.problem import load_scenario
 from planner.retime import (
@@ -25,6 +25,7 @@ from planner.retime import (
     round_duration,
     run_retime,
 )
+from planner.rig import plan_rig_schedule
 from planner.trajectory import sample_plan
 from planner.verify import verify
 

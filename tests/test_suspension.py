@@ -12,8 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dynamics.errors import SuspensionReachError
 from dynamics.params import RigParams, SuspensionArmParams, SuspensionMount
-from dynamics.suspension import SuspensionArm, SuspensionReachError, suspension_arms
+from dynamics.suspension import SuspensionArm, suspension_arms
 
 POINT_TOL_M = 1e-12
 JOINT_TOL = 1e-10

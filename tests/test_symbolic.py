@@ -10,17 +10,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from dynamics.codegen import compile_function, compiled_bundle, compiled_library
+from dynamics.errors import FrameNotFoundError, UnsupportedJointError
 from dynamics.params import RigParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
 from dynamics.suspension import suspension_arms
-from dynamics.symbolic import (
-    FrameNotFoundError,
-    SymbolicModel,
-    UnsupportedJointError,
-    compile_function,
-    compiled_bundle,
-    compiled_library,
-)
+from dynamics.symbolic import SymbolicModel
 
 TOLERANCE = 1e-9
 """Absolute agreement required with numeric Pinocchio."""
