@@ -73,6 +73,16 @@ class RobotModel:
             raise FrameNotFoundError(name, [f.name for f in self.model.frames])
         return self.model.getFrameId(name)
 
+    def with_gravity(self, gravity_m_s2: float) -> pin.Model:
+        """A copy of ``model`` whose gravity is ``(0, 0, -gravity_m_s2)`` m/s² in W
+        (``gravity_m_s2 = 0`` for space, 9.81 for the rig); ``model`` is untouched.
+
+        In space the vector is ``+0.0`` throughout, bit-identical to ``pin.Motion.Zero()``
+        (kernel cache keys hash its bytes), hence ``0.0 - g`` rather than ``-g``."""
+        model = self.model.copy()
+        model.gravity = pin.Motion(np.array([0.0, 0.0, 0.0 - float(gravity_m_s2)]), np.zeros(3))
+        return model
+
     def neutral(self) -> np.ndarray:
         """Neutral configuration (identity base pose, zero joint angles), shape (nq,)."""
         return pin.neutral(self.model)
@@ -81,10 +91,10 @@ class RobotModel:
         """Full configuration from the arm joint angles (rad, ``tau`` order) and,
         for a floating base, its pose ``[x y z qx qy qz qw]`` in W (m, unit quaternion)."""
         q = self.neutral()
-        arm_q = np.asarray(arm_q, dtype=float)
-        if arm_q.shape != (len(self.arm_joint_names),):
-            raise ValueError(f"arm_q has shape {arm_q.shape}; expected ({len(self.arm_joint_names)},)")
-        q[self.arm_q_indices] = arm_q
+        angles = np.asarray(arm_q, dtype=float)
+        if angles.shape != (len(self.arm_joint_names),):
+            raise ValueError(f"arm_q has shape {angles.shape}; expected ({len(self.arm_joint_names)},)")
+        q[self.arm_q_indices] = angles
         if base_q is not None:
             if not self.floating:
                 raise ValueError("base_q given for a fixed-base model")
@@ -101,29 +111,33 @@ def _inertial_xml(inertia: pin.Inertia) -> str:
             f'iyy="{i[1, 1]:.17g}" iyz="{i[1, 2]:.17g}" izz="{i[2, 2]:.17g}"/></inertial>')
 
 
+_CYLINDER_AXIS_TO_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+"""Rotation taking Pinocchio's cylinder axis (z) onto +x, exactly."""
+
+
+def _placed(inertia: pin.Inertia, at: Sequence[float], rotation: np.ndarray | None = None) -> pin.Inertia:
+    """``inertia`` (centred at the origin) rotated by ``rotation`` (default none) and moved to ``at`` (m)."""
+    return pin.SE3(np.eye(3) if rotation is None else rotation, np.asarray(at, dtype=float)).act(inertia)
+
+
 def _point_mass(mass: float, radius: float, at: Sequence[float]) -> pin.Inertia:
     """A solid sphere of ``mass`` kg and ``radius`` m centred at ``at`` (m)."""
-    return pin.Inertia(mass, np.asarray(at, dtype=float), np.eye(3) * 0.4 * mass * radius**2)
+    return _placed(pin.Inertia.FromSphere(mass, radius), at)
 
 
 def _rod_along_x(mass: float, radius: float, length: float) -> pin.Inertia:
-    """A uniform solid cylinder from the origin to ``length`` m along +x."""
-    transverse = mass * (3.0 * radius**2 + length**2) / 12.0
-    inertia = np.diag([0.5 * mass * radius**2, transverse, transverse])
-    return pin.Inertia(mass, np.array([length / 2.0, 0.0, 0.0]), inertia)
+    """A uniform solid cylinder of ``radius`` m from the origin to ``length`` m along +x."""
+    return _placed(pin.Inertia.FromCylinder(mass, radius, length), (length / 2.0, 0.0, 0.0),
+                   _CYLINDER_AXIS_TO_X)
 
 
 def _box(mass: float, size: Sequence[float], at: Sequence[float]) -> pin.Inertia:
-    x, y, z = size
-    inertia = np.diag([y * y + z * z, x * x + z * z, x * x + y * y]) * mass / 12.0
-    return pin.Inertia(mass, np.asarray(at, dtype=float), inertia)
+    """A uniform solid box of edges ``size`` (x, y, z) m centred at ``at`` (m)."""
+    return _placed(pin.Inertia.FromBox(mass, *size), at)
 
 
 def _total(parts: Iterable[pin.Inertia]) -> pin.Inertia:
-    total = pin.Inertia.Zero()
-    for part in parts:
-        total = total + part
-    return total
+    return sum(parts, pin.Inertia.Zero())
 
 
 def _link(name: str, inertia: pin.Inertia | None = None) -> str:

@@ -12,7 +12,9 @@ vertical pull at gimbal k (``J_k``: linear Jacobian of the gimbal point in W).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
@@ -20,6 +22,7 @@ import pinocchio as pin
 from scipy import sparse
 
 from dynamics.errors import AllocationError
+from dynamics.outcome import Outcome, Status
 from dynamics.params import TensionLoopParams, WireParams
 from dynamics.robot import RobotModel
 
@@ -98,8 +101,7 @@ def vertical_wire_matrix(robot: RobotModel, data: pin.Data, q: np.ndarray) -> np
 def arm_gravity_torque(robot: RobotModel, data: pin.Data, q: np.ndarray, gravity_m_s2: float) -> np.ndarray:
     """Gravity torque on the arm joints ``g(q)`` (N·m) in a uniform field of ``gravity_m_s2``
     along −z of W, shape (n_arm_joints,).  For a free-flyer model the base pose in ``q`` counts."""
-    model = robot.model.copy()
-    model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity_m_s2]), np.zeros(3))
+    model = robot.with_gravity(gravity_m_s2)
     return pin.computeGeneralizedGravity(model, model.createData(), q)[robot.arm_v_indices]
 
 
@@ -139,19 +141,30 @@ def constant_tensions(robot: RobotModel, gravity_m_s2: float, samples: int = 24,
     return ConstantTensions(tensions_N=tensions, max_residual_Nm=residual)
 
 
+_SATURATION_TOL_N = 1e-6
+"""A tension this close to a bound of the usable range (N) counts as saturated."""
+
+
 @dataclass(frozen=True)
-class TensionAllocation:
+class TensionAllocation(Outcome):
     """Result of the bounded tension allocation.
 
     - tensions_N: allocated tensions in N, shape (nw,), inside the usable sensor range.
     - residual_torque_Nm: ``N(q) t − g(q)`` on the arm joints in N·m, the gravity
       torque no admissible tension cancels (the DD motors must supply it).
-    - status: OSQP's status text.
+    - saturated: per wire, True where its tension sits at a bound of the usable range, shape (nw,).
+    - status: OK, or INFEASIBLE where a tension saturates (the sensor range cannot
+      carry the weight; the residual is left to the DD motors).
+    - message: one sentence naming the saturated wires and the residual.
+    - solver_status: OSQP's own status word (``"solved"``).
     """
 
     tensions_N: np.ndarray
     residual_torque_Nm: np.ndarray
-    status: str
+    saturated: np.ndarray
+    status: Status
+    message: str
+    solver_status: str
 
 
 class TensionAllocator:
@@ -172,8 +185,20 @@ class TensionAllocator:
         self.upper_N = np.full(self.nominal_N.shape, wires.usable_max_N)
 
     def allocate(self, n_matrix: np.ndarray, gravity_torque_Nm: np.ndarray) -> TensionAllocation:
-        """Tensions for ``N(q)`` (n_joints, nw) and gravity torque ``g(q)`` (n_joints,) in N·m."""
+        """Tensions for ``N(q)`` (n_joints, nw) and gravity torque ``g(q)`` (n_joints,) in N·m.
+
+        Raises ValueError for wrong shapes or non-finite entries, AllocationError
+        (with OSQP's word) if OSQP does not report the QP solved.
+        """
+        n_matrix = np.asarray(n_matrix, dtype=float)
+        gravity_torque_Nm = np.asarray(gravity_torque_Nm, dtype=float)
         nw = self.nominal_N.size
+        if n_matrix.ndim != 2 or n_matrix.shape[1] != nw or gravity_torque_Nm.shape != n_matrix.shape[:1]:
+            raise ValueError(f"n_matrix has shape {n_matrix.shape} and gravity_torque_Nm {gravity_torque_Nm.shape}; "
+                             f"expected (n_joints, {nw}) and (n_joints,)")
+        if not (np.all(np.isfinite(n_matrix)) and np.all(np.isfinite(gravity_torque_Nm))):
+            raise ValueError(f"gravity_torque_Nm = {gravity_torque_Nm!r} or n_matrix has a non-finite entry; "
+                             "both must be finite")
         scale = max(1.0, float(np.max(np.abs(n_matrix))))
         n_scaled = n_matrix / scale
         hessian = n_scaled.T @ n_scaled + self.regularization * np.eye(nw)
@@ -183,34 +208,45 @@ class TensionAllocator:
                      l=self.lower_N, u=self.upper_N, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
                      polishing=False, max_iter=20000)
         result = solver.solve(raise_error=False)
-        status = str(result.info.status)
-        if result.x is None or not np.all(np.isfinite(result.x)):
-            raise AllocationError(f"tension allocation QP failed: OSQP status {status!r}", str(status))
+        solver_status = str(result.info.status)
+        if solver_status != "solved":
+            raise AllocationError(f"tension allocation QP failed: OSQP status {solver_status!r}", solver_status)
         tensions = np.clip(result.x, self.lower_N, self.upper_N)
-        return TensionAllocation(tensions_N=tensions, residual_torque_Nm=n_matrix @ tensions - gravity_torque_Nm,
-                                 status=status)
+        residual = n_matrix @ tensions - gravity_torque_Nm
+        saturated = (tensions <= self.lower_N + _SATURATION_TOL_N) | (tensions >= self.upper_N - _SATURATION_TOL_N)
+        worst = float(np.max(np.abs(residual), initial=0.0))
+        if np.any(saturated):
+            status = Status.INFEASIBLE
+            message = (f"wires {np.flatnonzero(saturated).tolist()} saturate at the usable range "
+                       f"{self.lower_N[0]:.4g}..{self.upper_N[0]:.4g} N; up to {worst:.3g} N·m of gravity "
+                       "torque is left to the DD motors")
+        else:
+            status, message = Status.OK, f"tensions inside the usable range; residual up to {worst:.3g} N·m"
+        return TensionAllocation(tensions_N=tensions, residual_torque_Nm=residual, saturated=saturated,
+                                 status=status, message=message, solver_status=solver_status)
 
 
-def _omega_zeta(params: TensionLoopParams) -> tuple[float, float]:
-    """Natural frequency ω (rad/s) and damping ratio ζ of the tension servo."""
-    return 2.0 * np.pi * params.natural_frequency_hz, params.damping_ratio
-
-
-def tension_loop_derivative(params: TensionLoopParams, state: np.ndarray,
-                            payout_rate_m_s: np.ndarray) -> np.ndarray:
-    """Time derivative of the tension-servo states, shape (nw, 2).
+def tension_loop_rates(params: TensionLoopParams, y: Any, w: Any, payout_rate_m_s: Any,
+                       tanh: Callable[[Any], Any] = np.tanh) -> tuple[Any, Any]:
+    """Time derivatives ``(ẏ, ẇ)`` of the tension-servo states, element-wise over wires.
 
     The tension error ``y = t − t_nominal`` (N) obeys the closed loop
     ``y'' + 2ζω y' + ω² y = ω² (m_eff ℓ'' + (1 − c) F_c tanh(ℓ'/v_ε))`` driven by
     the wire pay-out ``ℓ`` (m): the pulleys' inertia and uncompensated friction.
     With ``w = y' − ω² m_eff ℓ'`` the states ``(y, w)`` need only the pay-out
-    rate ``ℓ'`` (m/s), shape (nw,).
+    rate ``ℓ'`` (m/s).  The one statement of this equation: NumPy arrays by default,
+    CasADi expressions with ``tanh=casadi.tanh``.
     """
-    omega, zeta = _omega_zeta(params)
-    y, w = state[:, 0], state[:, 1]
-    rate = np.asarray(payout_rate_m_s, dtype=float)
-    friction = ((1.0 - params.friction_compensation) * params.pulley_friction_N
-                * np.tanh(rate / params.friction_velocity_m_s))
-    y_dot = w + omega**2 * params.effective_mass_kg * rate
-    w_dot = -2.0 * zeta * omega * y_dot - omega**2 * y + omega**2 * friction
+    omega = 2.0 * np.pi * params.natural_frequency_hz
+    friction = params.residual_friction_N * tanh(payout_rate_m_s / params.friction_velocity_m_s)
+    y_dot = w + omega**2 * params.effective_mass_kg * payout_rate_m_s
+    w_dot = -2.0 * params.damping_ratio * omega * y_dot - omega**2 * y + omega**2 * friction
+    return y_dot, w_dot
+
+
+def tension_loop_derivative(params: TensionLoopParams, state: np.ndarray,
+                            payout_rate_m_s: np.ndarray) -> np.ndarray:
+    """Time derivative of the tension-servo states ``(y, w)`` of :func:`tension_loop_rates`,
+    shape (nw, 2), for states (nw, 2) and pay-out rates (nw,) m/s."""
+    y_dot, w_dot = tension_loop_rates(params, state[:, 0], state[:, 1], np.asarray(payout_rate_m_s, dtype=float))
     return np.stack([y_dot, w_dot], axis=-1)

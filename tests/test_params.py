@@ -53,6 +53,12 @@ def test_counterbalance_puts_the_tip_arm_centre_of_mass_on_j5():
         (lambda: WireParams(sensor_max_N=5.0), "sensor_max_N", "must exceed"),
         (lambda: TensionLoopParams(friction_compensation=1.5), "friction_compensation", "[0, 1]"),
         (lambda: SuspensionArmParams(lower=(-1.0, -0.1, -1.0, 0.1)), "lower", "prismatic"),
+        (lambda: SuspensionArmParams(lower=(-1.0, 0.1, 2.7, 0.1)), "lower",
+         "entry 2 (2.7) must be below upper[2] (2.6)"),
+        (lambda: SuspensionArmParams(beam_lengths_m=(1.6,)), "beam_lengths_m", "must have 2 entries, has 1"),
+        (lambda: BaseParams(com_m=(0.0, float("inf"), 0.5)), "com_m", "must be finite"),
+        (lambda: TwoLinkParams(position_upper_rad=(1.57, -2.6)), "position_lower_rad",
+         "entry 1 (-2.6) must be below position_upper_rad[1] (-2.6)"),
         (lambda: TwoLinkParams(link_lengths_m=(0.5, float("nan"))), "link_lengths_m", "finite"),
         (lambda: RigParams(sample_period_s=-0.01), "sample_period_s", "> 0"),
     ],
@@ -72,7 +78,7 @@ def test_a_tension_range_that_cannot_hold_the_arm_is_refused():
 
 def test_parameters_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
-        ArmParams().mass_kg = 30.0  # type: ignore[misc]
+        ArmParams().mass_kg = 30.0
 
 
 def test_two_link_constant_tensions_follow_eq_30():
@@ -80,3 +86,9 @@ def test_two_link_constant_tensions_follow_eq_30():
     t1, t2 = p.constant_tensions_N(9.81)
     assert t1 == pytest.approx((p.joint2_mass_kg + sum(p.link_masses_kg) / 2) * 9.81)
     assert t2 == pytest.approx((p.tip_mass_kg + p.link_masses_kg[1] / 2) * 9.81)
+
+
+def test_sequence_fields_are_stored_as_float_tuples():
+    arm = ArmParams(torque_limits_Nm=[40, 40, 25, 10, 10, 5])
+    assert arm.torque_limits_Nm == (40.0, 40.0, 25.0, 10.0, 10.0, 5.0)
+    assert all(type(v) is float for v in arm.torque_limits_Nm)

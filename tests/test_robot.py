@@ -10,6 +10,7 @@ from dynamics.params import ArmParams, RobotParams, TwoLinkParams
 from dynamics.robot import (
     ARM_JOINTS,
     FrameNotFoundError,
+    arm_link_inertias,
     dual_arm_urdf,
     fixed_base_robot,
     load_urdf,
@@ -22,6 +23,7 @@ from planner.cli import main
 MASS_TOL_KG = 1e-9
 LENGTH_TOL_M = 1e-12
 COM_TOL_M = 1e-12
+INERTIA_TOL_KG_M2 = 1e-12
 
 ARM_BODIES = ("shoulder_yaw", "link1", "link2", "wrist", "link3", "tool")
 
@@ -123,3 +125,54 @@ def test_configuration_places_the_arm_angles_in_pinocchio_layout():
     np.testing.assert_array_equal(q[7:], angles)
     with pytest.raises(ValueError, match=r"arm_q has shape \(3,\); expected \(12,\)"):
         robot.configuration([0, 0, 0])
+
+
+
+@pytest.mark.parametrize("g", [0.0, 9.81])
+def test_with_gravity_gives_the_weight_of_the_arm_without_touching_the_model(g):
+    robot = single_arm()
+    original = robot.model.gravity.vector.copy()
+    model = robot.with_gravity(g)
+    np.testing.assert_array_equal(model.gravity.linear, [0.0, 0.0, -g])
+    np.testing.assert_array_equal(model.gravity.angular, np.zeros(3))
+    np.testing.assert_array_equal(robot.model.gravity.vector, original)
+    if g == 0.0:
+        assert model.gravity.vector.tobytes() == pin.Motion.Zero().vector.tobytes()
+    data = model.createData()
+    q = robot.neutral()
+    gravity = pin.computeGeneralizedGravity(model, data, q)
+    pin.forwardKinematics(model, data, q)
+    shoulder = model.getJointId("left/J2")
+    bodies = model.subtrees[shoulder]
+    mass = sum(model.inertias[j].mass for j in bodies)
+    com = sum(model.inertias[j].mass * data.oMi[j].act(model.inertias[j].lever) for j in bodies) / mass
+    lever_m = (com - data.oMi[shoulder].translation)[0]
+    # Outstretched along W +x, the weight -m g z at the lever x turns the arm by +m g x about
+    # the J2 axis +y; holding it takes -m g x (zero in space).
+    assert lever_m > 0.5
+    assert gravity[model.joints[shoulder].idx_v] == pytest.approx(-mass * g * lever_m, rel=1e-12, abs=1e-12)
+
+
+def _about_origin(inertia: pin.Inertia) -> np.ndarray:
+    """Rotational inertia about the body frame origin (parallel axes), kg·m²."""
+    c = inertia.lever
+    return inertia.inertia + inertia.mass * (c @ c * np.eye(3) - np.outer(c, c))
+
+
+def test_link_and_base_inertias_are_those_of_their_solid_shapes():
+    arm = ArmParams()
+    m_motor, m_rod = arm.motor_masses_kg[1], arm.link_masses_kg[0]
+    r_motor, r_rod, length = arm.motor_radius_m, arm.link_radius_m, arm.link_lengths_m[0]
+    sphere = 0.4 * m_motor * r_motor**2
+    axial = sphere + 0.5 * m_rod * r_rod**2
+    transverse = sphere + m_rod * (3.0 * r_rod**2 + length**2) / 12.0 + m_rod * (length / 2.0) ** 2
+    link1 = arm_link_inertias(arm)["link1"]
+    assert link1.mass == pytest.approx(m_motor + m_rod, abs=MASS_TOL_KG)
+    np.testing.assert_allclose(_about_origin(link1), np.diag([axial, transverse, transverse]),
+                               atol=INERTIA_TOL_KG_M2)
+    base_params = RobotParams().base
+    base = fixed_base_robot().model.inertias[0]
+    x, y, z = base_params.size_m
+    np.testing.assert_allclose(base.lever, base_params.com_m, atol=COM_TOL_M)
+    np.testing.assert_allclose(base.inertia, np.diag([y * y + z * z, x * x + z * z, x * x + y * y])
+                               * base_params.mass_kg / 12.0, atol=INERTIA_TOL_KG_M2)

@@ -4,6 +4,7 @@ the CasADi IK, and inverse dynamics against independent physics."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi
 import numpy as np
@@ -168,7 +169,7 @@ def test_series_ik_matches_pointwise_and_names_the_failing_sample() -> None:
 
 
 @pytest.mark.parametrize("symbol", [casadi.SX, casadi.MX])
-def test_symbolic_ik_equals_numeric_ik(symbol: type) -> None:
+def test_symbolic_ik_equals_numeric_ik(symbol: Any) -> None:
     arm = ODD_ARM
     p1, p2 = symbol.sym("p1", 2), symbol.sym("p2", 2)
     ik = casadi.Function("ik", [p1, p2], [arm.inverse_kinematics_symbolic(p1, p2)])

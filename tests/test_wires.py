@@ -1,11 +1,14 @@
 """Wires: geometry, constant gravity-cancelling tensions (Eq. 28-30), allocation QP, tension servo."""
 
 import numpy as np
+import osqp
 import pinocchio as pin
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from dynamics.errors import AllocationError
+from dynamics.outcome import Status
 from dynamics.params import ArmParams, RobotParams, TensionLoopParams, TwoLinkParams, WireParams
 from dynamics.robot import fixed_base_robot, single_arm, two_link_arm
 from dynamics.wires import (
@@ -96,6 +99,8 @@ def test_allocation_equals_eq_30_where_it_holds():
     result = allocator.allocate(vertical_wire_matrix(robot, data, q), arm_gravity_torque(robot, data, q, G))
     np.testing.assert_allclose(result.tensions_N, nominal, atol=1e-4)
     assert np.abs(result.residual_torque_Nm).max() < 1e-4
+    assert result.ok and result.status is Status.OK and result.solver_status == "solved"
+    assert not result.saturated.any()
 
 
 @given(st.floats(-1.5, 1.5), st.floats(-0.05, 0.05), st.booleans(), st.floats(0.0, 8.0))
@@ -130,6 +135,37 @@ def test_allocation_saturates_at_the_sensor_range_and_reports_the_rest():
     result = TensionAllocator(np.array([60.0, 100.0]), wires).allocate(vertical_wire_matrix(robot, data, q), g)
     assert result.tensions_N.max() == pytest.approx(wires.usable_max_N, abs=1e-6)
     assert np.abs(result.residual_torque_Nm).max() > 1.0
+    assert result.status is Status.INFEASIBLE and not result.ok
+    np.testing.assert_array_equal(result.saturated, result.tensions_N >= wires.usable_max_N - 1e-6)
+    assert f"wires {np.flatnonzero(result.saturated).tolist()} saturate" in result.message
+
+
+def test_an_unsolved_allocation_qp_raises_with_osqp_s_word(monkeypatch):
+    """OSQP stopped after one iteration: no allocation is returned, the error carries OSQP's status."""
+    solve = osqp.OSQP.solve
+
+    def one_iteration(self, *args, **kwargs):
+        self.update_settings(max_iter=1)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(osqp.OSQP, "solve", one_iteration)
+    robot = two_link_arm()
+    data = robot.model.createData()
+    q = np.array([0.3, -0.7])
+    allocator = TensionAllocator(np.array([50.0, 50.0]), WireParams())
+    with pytest.raises(AllocationError, match="OSQP status 'maximum iterations reached'") as error:
+        allocator.allocate(vertical_wire_matrix(robot, data, q), arm_gravity_torque(robot, data, q, G))
+    assert error.value.solver_status == "maximum iterations reached"
+
+
+@pytest.mark.parametrize(("n_matrix", "gravity", "text"), [
+    (np.eye(2), np.array([np.nan, 1.0]), "must be finite"),
+    (np.eye(3), np.ones(3), r"expected \(n_joints, 2\)"),
+    (np.eye(2), np.ones(3), r"gravity_torque_Nm \(3,\)"),
+])
+def test_allocation_refuses_bad_inputs_naming_them(n_matrix, gravity, text):
+    with pytest.raises(ValueError, match=text):
+        TensionAllocator(np.array([50.0, 50.0]), WireParams()).allocate(n_matrix, gravity)
 
 
 def test_tension_servo_rings_at_its_natural_frequency():
