@@ -5,20 +5,33 @@ A function (or a bundle of functions) becomes one shared library named
 ``~/.cache/spacebed``).  The hash covers the generated C source, the optimisation
 flag, the CPU that ``gcc -march=native`` targets and the paths of the libraries it
 links against, so an identical function reuses its library and a cache shared
-between machines never hands one another's instructions.  Libraries are compiled
-in a private temporary folder beside the target and renamed into place, so
-processes that compile the same kernel at once each get a complete library.
+between machines never hands one another's instructions.
+
+Processes that need the same library at once share one compile: each takes an
+exclusive lock (``flock`` on ``.<library stem>.lock`` beside it), and whoever gets
+it second finds the library there and loads it.  The C source is generated in a
+private temporary folder; gcc writes into another one beside the target, the file
+is flushed to disk and renamed into place, so a reader sees either no library or a
+complete one, even where the lock is unavailable (then both compile, the last
+rename wins, and the two libraries are identical).  An actual compile prints one
+line to stderr before gcc starts and one when it ends; a cache hit prints nothing.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import hashlib
 import os
 import pathlib
 import re
+import shutil
 import subprocess
+import sys
 import tempfile
+import time
+from collections.abc import Iterator
 
 import casadi as ca
 
@@ -26,20 +39,39 @@ from dynamics.errors import CompileError
 
 __all__ = ["compile_function", "compiled_bundle", "compiled_library"]
 
+_DIGEST_SHOWN = 8
+"""Hex digits of the hash shown in progress lines (the file name has all 64)."""
+
 
 def _default_cache_dir() -> pathlib.Path:
     configured = os.environ.get("SPACEBED_CACHE")
     return pathlib.Path(configured) if configured else pathlib.Path.home() / ".cache" / "spacebed"
 
 
+def _shown_path(path: pathlib.Path) -> str:
+    """``path`` with the home folder written ``~``, for messages."""
+    try:
+        return str(pathlib.Path("~") / path.resolve().relative_to(pathlib.Path.home().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _progress(message: str) -> None:
+    print(f"spacebed: {message}", file=sys.stderr, flush=True)
+
+
 def _generate_c_source(functions: list[ca.Function], file_stem: str) -> str:
-    with tempfile.TemporaryDirectory() as scratch:
-        file_name = f"{file_stem}.c"
-        generator = ca.CodeGenerator(file_name)
-        for fun in functions:
-            generator.add(fun)
-        generator.generate(scratch + os.sep)
-        return (pathlib.Path(scratch) / file_name).read_text()
+    try:
+        with tempfile.TemporaryDirectory(prefix="spacebed-codegen-") as scratch:
+            file_name = f"{file_stem}.c"
+            generator = ca.CodeGenerator(file_name)
+            for fun in functions:
+                generator.add(fun)
+            generator.generate(scratch + os.sep)
+            return (pathlib.Path(scratch) / file_name).read_text()
+    except (RuntimeError, OSError) as error:
+        names = ", ".join(fun.name() for fun in functions)
+        raise CompileError(f"CasADi could not generate C for {file_stem} ({names}): {error}") from error
 
 
 def _with_derivatives(fun: ca.Function, derivatives: int) -> list[ca.Function]:
@@ -57,35 +89,79 @@ def _native_target() -> str:
     try:
         result = subprocess.run(["gcc", "-march=native", "-Q", "--help=target"], capture_output=True, text=True,
                                 check=False)
-    except FileNotFoundError:
+    except OSError:
         return ""
     found = re.search(r"^\s*-march=\s*(\S+)", result.stdout, re.MULTILINE)
     return found.group(1) if result.returncode == 0 and found else ""
 
 
-def _compile_shared_object(source: str, target: pathlib.Path, opt: str,
-                           libraries: tuple[pathlib.Path, ...] = ()) -> None:
+def _gcc() -> str:
+    """The path of gcc on ``PATH``; :class:`CompileError` where there is none."""
+    found = shutil.which("gcc")
+    if found is None:
+        raise CompileError(f"gcc not found on PATH ({os.environ.get('PATH', '')!r}): install gcc to compile the "
+                           "kernels (e.g. apt-get install gcc), or run the uncompiled CasADi functions", "gcc")
+    return found
+
+
+@contextlib.contextmanager
+def _exclusive(lock_path: pathlib.Path, label: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``lock_path`` (created if missing); says so on stderr
+    when another process holds it.  Where the file system cannot lock, goes on unlocked:
+    the atomic rename alone keeps the library whole."""
+    with open(lock_path, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            _progress(f"waiting for another process compiling {label} ...")
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
+
+
+def _compile_shared_object(source: str, target: pathlib.Path, opt: str, libraries: tuple[pathlib.Path, ...],
+                           label: str) -> None:
     """Compile C ``source`` into ``target`` (linked against ``libraries``, found again at
-    load time through their folders as run paths) via a temporary file and an atomic rename."""
-    target.parent.mkdir(parents=True, exist_ok=True)
+    load time through their folders as run paths) via a temporary file, flushed to disk
+    and atomically renamed; prints what it does on stderr."""
+    gcc = _gcc()
     links = []
     for library in libraries:
         links += [f"-L{library.parent}", f"-l:{library.name}", f"-Wl,-rpath,{library.parent}"]
-    with tempfile.TemporaryDirectory(dir=target.parent) as scratch:
+    native = _native_target()
+    with tempfile.TemporaryDirectory(prefix=f".tmp-{target.stem}-", dir=target.parent) as scratch:
         c_path = pathlib.Path(scratch) / f"{target.stem}.c"
         c_path.write_text(source)
         temporary = pathlib.Path(scratch) / target.name
-        native = ["-march=native"] if _native_target() else []
-        command = ["gcc", "-shared", "-fPIC", opt, *native, str(c_path), "-o", str(temporary), *links, "-lm"]
+        march = ["-march=native"] if native else []
+        command = [gcc, "-shared", "-fPIC", opt, *march, str(c_path), "-o", str(temporary), *links, "-lm"]
+        shown = " ".join(command)
+        _progress(f"compiling {label} for {native or 'the default target'} with gcc {opt} "
+                  f"(once; cached in {_shown_path(target.parent)}) ...")
+        start = time.perf_counter()
         try:
             result = subprocess.run(command, capture_output=True, text=True, check=False)
-        except FileNotFoundError as error:
-            raise CompileError(f"compiler not found while running {' '.join(command)}: {error}",
-                               " ".join(command)) from error
+        except OSError as error:
+            raise CompileError(f"could not run gcc ({shown}): {error}", shown) from error
         if result.returncode != 0:
-            raise CompileError(f"command {' '.join(command)} failed (exit {result.returncode}):\n{result.stderr}",
-                               " ".join(command))
+            raise CompileError(f"command {shown} failed (exit {result.returncode}):\n{result.stderr}", shown)
+        with open(temporary, "rb") as written:
+            os.fsync(written.fileno())
         os.replace(temporary, target)
+    _progress(f"{label} compiled in {time.perf_counter() - start:.1f} s")
+
+
+def _compile_once(source: str, target: pathlib.Path, opt: str, libraries: tuple[pathlib.Path, ...],
+                  label: str) -> None:
+    """Make ``target`` exist: compile it unless another process did while this one waited."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with _exclusive(target.with_name(f".{target.stem}.lock"), label):
+            if not target.exists():
+                _compile_shared_object(source, target, opt, libraries, label)
+    except OSError as error:
+        raise CompileError(f"cannot write {target.name} into the kernel cache {target.parent}: {error}") from error
 
 
 def compile_function(fun: ca.Function, cache_dir: pathlib.Path | None = None, opt: str = "-O1",
@@ -95,14 +171,17 @@ def compile_function(fun: ca.Function, cache_dir: pathlib.Path | None = None, op
     The library is named ``<function name>_<sha256 of the C source and opt>.so`` in
     ``cache_dir`` (default ``$SPACEBED_CACHE`` or ``~/.cache/spacebed``), so an
     identical function reuses the cached library.  Raises :class:`CompileError` when
-    gcc is missing or fails; callers may then fall back to ``fun`` itself.
-    ``with_jacobian`` compiles ``fun.jacobian()`` (``jac_NAME``) into the same
-    library, where CasADi finds it for first-order derivatives of the loaded
-    function; ``with_hessian`` adds its Jacobian too (``jac_jac_NAME``), for
-    second-order derivatives.
+    gcc is missing or fails, or the library cannot be written or loaded; callers may
+    then fall back to ``fun`` itself.  ``with_jacobian`` compiles ``fun.jacobian()``
+    (``jac_NAME``) into the same library, where CasADi finds it for first-order
+    derivatives of the loaded function; ``with_hessian`` adds its Jacobian too
+    (``jac_jac_NAME``), for second-order derivatives.
     """
     target = compiled_library(fun, cache_dir, opt, with_jacobian, with_hessian)
-    return ca.external(fun.name(), str(target))
+    try:
+        return ca.external(fun.name(), str(target))
+    except RuntimeError as error:
+        raise CompileError(f"cannot load {fun.name()} from {target}: {error}") from error
 
 
 def compiled_library(fun: ca.Function, cache_dir: pathlib.Path | None = None, opt: str = "-O1",
@@ -118,11 +197,11 @@ def compiled_bundle(functions: list[ca.Function], name: str, libraries: tuple[pa
     ``functions``, compiled for this CPU (``-march=native``: 1.5x faster kernels, measured);
     external functions they call are resolved from ``libraries`` (cached libraries of this
     module), whose paths enter the hash.  Load a member with
-    ``casadi.external(member_name, path)``."""
+    ``casadi.external(member_name, path)``.  Raises :class:`CompileError`."""
     source = _generate_c_source(functions, name)
     digest = hashlib.sha256("\n".join([opt, _native_target(), *map(str, libraries), source]).encode()).hexdigest()
     directory = pathlib.Path(cache_dir) if cache_dir is not None else _default_cache_dir()
     target = directory / f"{name}_{digest}.so"
     if not target.exists():
-        _compile_shared_object(source, target, opt, tuple(libraries))
+        _compile_once(source, target, opt, tuple(libraries), f"{name}_{digest[:_DIGEST_SHOWN]}")
     return target

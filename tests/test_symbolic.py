@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import pathlib
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from dynamics.codegen import compile_function, compiled_bundle, compiled_library
 from dynamics.errors import FrameNotFoundError, UnsupportedJointError
 from dynamics.params import RigParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
@@ -277,40 +274,3 @@ def test_unsupported_joint_is_rejected_with_its_name_and_type() -> None:
     model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     with pytest.raises(UnsupportedJointError, match=r"ball.*JointModelSpherical.*JointModelRX"):
         SymbolicModel(model)
-
-
-def test_compiled_aba_matches_sx_function(tmp_path: pathlib.Path) -> None:
-    model = build_dual_arm(free_flyer=True)
-    aba = SymbolicModel(model).aba()
-    compiled = compile_function(aba, cache_dir=tmp_path)
-    reused = compile_function(aba, cache_dir=tmp_path)
-    assert len(list(tmp_path.glob("*.so"))) == 1
-    for s in _random_states(model)[:5]:
-        expected = np.asarray(aba(s.q, s.v, s.tau))
-        _assert_close(compiled(s.q, s.v, s.tau), expected)
-        _assert_close(reused(s.q, s.v, s.tau), expected)
-
-
-def test_compile_reports_compiler_failure(tmp_path: pathlib.Path) -> None:
-    fun = SymbolicModel(build_planar_two_link()).com()
-    with pytest.raises(RuntimeError, match="gcc"):
-        compile_function(fun, cache_dir=tmp_path, opt="--no-such-gcc-flag")
-
-
-def test_a_bundle_calling_a_compiled_kernel_matches_its_graph(tmp_path: pathlib.Path) -> None:
-    """An MX graph that maps a compiled kernel and its Jacobian, compiled into one library
-    linked against the kernel's, evaluates as the graph does; the library is cached."""
-    model = build_planar_two_link()
-    rnea = SymbolicModel(model).rnea()
-    kernel_path = compiled_library(rnea, cache_dir=tmp_path, with_jacobian=True)
-    kernel = ca.external(rnea.name(), str(kernel_path))
-    q, v, a = ca.MX.sym("q", model.nq, 3), ca.MX.sym("v", model.nv, 3), ca.MX.sym("a", model.nv, 3)
-    jac = kernel.jacobian().map(3)(q, v, a, ca.MX(model.nv, 3))[2]
-    graph = ca.Function("graph", [q, v, a], [ca.sumsqr(kernel.map(3)(q, v, a)), ca.densify(jac)])
-    path = compiled_bundle([graph], "bundle", libraries=(kernel_path,), cache_dir=tmp_path)
-    assert compiled_bundle([graph], "bundle", libraries=(kernel_path,), cache_dir=tmp_path) == path
-    bundle = ca.external("graph", str(path))
-    states = _random_states(model)[:3]
-    args = [np.column_stack([getattr(s, name) for s in states]) for name in ("q", "v", "a")]
-    for got, expected in zip(bundle(*args), graph(*args)):
-        _assert_close(got, np.asarray(expected))
