@@ -11,17 +11,15 @@ import numpy as np
 
 from planner.ocp import OCP, ConstantAccelerationCollocation, Goal, OCPSettings
 from planner.problem import Scenario, robot_arms
-from planner.setup import Setup, make_setup
+from planner.setup import Setup, fine_times, make_setup
 
-__all__ = ["build_ocp", "goal_of", "make_setup", "ocp_settings"]
+__all__ = ["build_ocp", "fine_times", "goal_of", "make_setup", "ocp_settings"]
 
 
 def ocp_settings(scenario: Scenario) -> OCPSettings:
-    """The OCP's limits and weights from the scenario."""
-    limits, weights = scenario.limits, scenario.weights
-    return OCPSettings(duration_s=scenario.duration_s, knots=scenario.knots, torque_scale=limits.torque_scale,
-                       speed_scale=limits.speed_scale, gravity_margin_Nm=limits.gravity_margin_Nm,
-                       inclination_rad=limits.inclination_rad, weight_effort=weights.effort,
+    """The OCP's horizon and weights from the scenario (its limits come from the limits table)."""
+    weights = scenario.weights
+    return OCPSettings(duration_s=scenario.duration_s, knots=scenario.knots, weight_effort=weights.effort,
                        weight_base_attitude=weights.base_attitude, weight_smoothness=weights.smoothness)
 
 
@@ -47,7 +45,7 @@ def goal_of(setup: Setup) -> Goal:
     return Goal(joints=joints, positions=positions, waypoints=waypoints)
 
 
-def build_ocp(setup: Setup) -> OCP:
-    """The scenario's OCP, built (not solved)."""
-    return ConstantAccelerationCollocation().build(setup.robot, setup.arms, setup.rig, ocp_settings(setup.scenario),
-                                                   setup.targets.start_q, goal_of(setup), setup.targets.goal_q)
+def build_ocp(setup: Setup, settings: OCPSettings | None = None) -> OCP:
+    """The scenario's OCP, built (not solved); ``settings`` default to :func:`ocp_settings`."""
+    settings = ocp_settings(setup.scenario) if settings is None else settings
+    return OCP(ConstantAccelerationCollocation(setup, settings, goal_of(setup), setup.targets.goal_q))

@@ -6,7 +6,7 @@ along the gimbal velocities, accelerations the numerical derivative of those
 rates on the fine grid, actuator forces the suspension arms' inverse dynamics
 with the vertical wire pulls.  The predicted tension is the nominal
 gravity-cancelling tension plus the tension servo's response to the planned
-pay-out (dynamics.wires.tension_loop_derivative, RK4); the predicted
+pay-out (dynamics.tension_response.predicted_tension); the predicted
 inclination is the one a one-sample (10 ms) lag of the suspension point
 behind its gimbal would give.
 """
@@ -24,7 +24,7 @@ from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.simulate import SuspensionSchedule
 from dynamics.suspension import SuspensionArm
-from dynamics.wires import tension_loop_derivative
+from dynamics.tension_response import predicted_tension
 from planner.plan import Plan
 from planner.setup import Setup, fine_times
 from planner.trajectory import Samples, sample_plan
@@ -81,23 +81,6 @@ def _gimbal_motion(robot: RobotModel, samples: Samples) -> tuple[np.ndarray, np.
     return position, velocity, acceleration
 
 
-def _predicted_tension(rig: RigParams, nominal_N: np.ndarray, t: np.ndarray, payout_rate: np.ndarray) -> np.ndarray:
-    state = np.zeros((nominal_N.size, 2))
-    tension = np.empty_like(payout_rate)
-    tension[0] = nominal_N
-    loop = rig.tension_loop
-    for k in range(t.size - 1):
-        dt = t[k + 1] - t[k]
-        rate_mid = 0.5 * (payout_rate[k] + payout_rate[k + 1])
-        k1 = tension_loop_derivative(loop, state, payout_rate[k])
-        k2 = tension_loop_derivative(loop, state + dt / 2 * k1, rate_mid)
-        k3 = tension_loop_derivative(loop, state + dt / 2 * k2, rate_mid)
-        k4 = tension_loop_derivative(loop, state + dt * k3, payout_rate[k + 1])
-        state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        tension[k + 1] = nominal_N + state[:, 0]
-    return tension
-
-
 def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
                  nominal_N: np.ndarray) -> RigSchedule:
     """Rig series for the planned ``samples`` (a fine, uniform grid, e.g. 1 ms).
@@ -117,7 +100,7 @@ def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm,
     points = g.copy()
     points[:, :, 2] = rig.suspension_height_m
     length = rig.suspension_height_m - g[:, :, 2]
-    tension = _predicted_tension(rig, nominal_N, samples.t, -g_dot[:, :, 2])
+    tension = predicted_tension(rig.tension_loop, nominal_N, samples.t, -g_dot[:, :, 2])
     force = np.empty_like(s)
     for i, arm in enumerate(arms):
         for k in range(samples.t.size):

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from dynamics.simulate import SimulationResult, TorqueSeries, simulate_ground, simulate_space
+from planner.limits import Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
 from planner.setup import FINE_STEP_S, Setup, fine_times
@@ -86,40 +87,39 @@ def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fine: RigSchedule) -> list[LimitReport]:
-    robot, rig, s = setup.robot, setup.rig, setup.scenario.limits
-    model = robot.model
+def _observations(setup: Setup, space: SimulationResult, ground: SimulationResult,
+                  fine: RigSchedule) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
+    """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what the
+    space run's motors apply, the joints of both runs, the rig schedule's suspension arms, and
+    the wires of the ground run."""
+    robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
-    names = list(robot.arm_joint_names)
-    torque = model.effortLimit[arm_v] * s.torque_scale - s.gravity_margin_Nm
-    speed = model.velocityLimit[arm_v] * s.speed_scale
-    p = rig.suspension_arm
-    ns = len(setup.arms)
-    joints = list(fine.suspension_joint_names)
-    wires = list(fine.wire_names)
-    t, t2 = space.t, np.concatenate([space.t, ground.t])
-    both_q = np.vstack([space.q[:, arm_q], ground.q[:, arm_q]])
-    both_v = np.vstack([space.v[:, arm_v], ground.v[:, arm_v]])
-    tension = rig.wires
-    return [
-        worst_of("dd_torque", "N·m", space.tau, -torque, torque, names, t),
-        worst_of("joint_speed", "rad/s", both_v, -speed, speed, names, t2),
-        worst_of("joint_position", "rad", both_q, model.lowerPositionLimit[arm_q], model.upperPositionLimit[arm_q],
-                 names, t2),
-        worst_of("suspension_range", "rad|m", np.vstack([fine.suspension_q, ground.suspension_q]),
-                 np.tile(p.lower, ns), np.tile(p.upper, ns), joints, np.concatenate([fine.t, ground.t])),
-        worst_of("suspension_speed", "rad/s|m/s", fine.suspension_v, -np.tile(p.speed_limits, ns),
-                 np.tile(p.speed_limits, ns), joints, fine.t),
-        worst_of("suspension_acceleration", "rad/s²|m/s²", fine.suspension_a, -np.tile(p.acceleration_limits, ns),
-                 np.tile(p.acceleration_limits, ns), joints, fine.t),
-        worst_of("suspension_force", "N·m|N", fine.suspension_force, -np.tile(p.force_limits, ns),
-                 np.tile(p.force_limits, ns), joints, fine.t),
-        worst_of("gimbal_below_suspension", "m", fine.gimbal_xyz[:, :, 2], -np.inf,
-                 rig.suspension_height_m - rig.gimbal_clearance_m, wires, fine.t),
-        worst_of("wire_inclination", "rad", ground.wire_inclination, -np.inf, s.inclination_rad, wires, ground.t),
-        worst_of("wire_tension", "N", ground.wire_tension, tension.usable_min_N, tension.usable_max_N, wires,
-                 ground.t),
-    ]
+    both_t = np.concatenate([space.t, ground.t])
+    assert ground.suspension_q is not None and ground.wire_inclination is not None \
+        and ground.wire_tension is not None
+    return {
+        Quantity.ARM_TORQUE: (space.tau, space.t),
+        Quantity.ARM_SPEED: (np.vstack([space.v[:, arm_v], ground.v[:, arm_v]]), both_t),
+        Quantity.ARM_POSITION: (np.vstack([space.q[:, arm_q], ground.q[:, arm_q]]), both_t),
+        Quantity.SUSPENSION_POSITION: (np.vstack([fine.suspension_q, ground.suspension_q]),
+                                       np.concatenate([fine.t, ground.t])),
+        Quantity.SUSPENSION_SPEED: (fine.suspension_v, fine.t),
+        Quantity.SUSPENSION_ACCELERATION: (fine.suspension_a, fine.t),
+        Quantity.SUSPENSION_EFFORT: (fine.suspension_force, fine.t),
+        Quantity.GIMBAL_HEIGHT: (fine.gimbal_xyz[:, :, 2], fine.t),
+        Quantity.WIRE_INCLINATION: (ground.wire_inclination, ground.t),
+        Quantity.WIRE_TENSION: (ground.wire_tension, ground.t),
+    }
+
+
+def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fine: RigSchedule) -> list[LimitReport]:
+    observed = _observations(setup, space, ground, fine)
+    reports = []
+    for entry in limits_for(Stage.VERIFY):
+        values, times = observed[entry.quantity]
+        lower, upper = entry.bounds_of(setup)
+        reports.append(worst_of(entry.name, entry.unit, values, lower, upper, entry.labels(setup), times))
+    return reports
 
 
 def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,

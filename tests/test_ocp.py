@@ -6,17 +6,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner.ocp import ConstantAccelerationCollocation
-from planner.pipeline import goal_of, make_setup, ocp_settings
+from planner.pipeline import build_ocp, goal_of, make_setup, ocp_settings
 from planner.problem import load_scenario
 
 
 def _ocp(name: str, **settings):
     setup = make_setup(load_scenario(name))
-    options = replace(ocp_settings(setup.scenario), **settings)
-    return setup, ConstantAccelerationCollocation().build(setup.robot, setup.arms, setup.rig, options,
-                                                          setup.targets.start_q, goal_of(setup),
-                                                          setup.targets.goal_q)
+    return setup, build_ocp(setup, replace(ocp_settings(setup.scenario), **settings))
 
 
 @pytest.fixture(scope="module")

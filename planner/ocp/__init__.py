@@ -1,0 +1,17 @@
+"""The optimal-control problem: a stage-wise NLP on the symbolic twin, solved by fatrop or IPOPT.
+
+- :mod:`~planner.ocp.settings`: :class:`OCPSettings`, :class:`Goal`, solver options.
+- :mod:`~planner.ocp.kernels`: the compiled per-point kernels (every limited quantity).
+- :mod:`~planner.ocp.layout`: the decision vector and the rows of a stage.
+- :mod:`~planner.ocp.transcription`: :class:`ConstantAccelerationCollocation`, which owns
+  its NLP: variables, constraints from the limits table, bounds, objective, initial guess.
+- :mod:`~planner.ocp.derivatives`: the assembled Jacobian and Gauss-Newton Hessian.
+- :mod:`~planner.ocp.problem`: :class:`OCP`, the solvers and :meth:`OCP.solve`.
+"""
+
+from planner.limits import TORQUE_ENVELOPE
+from planner.ocp.problem import OCP
+from planner.ocp.settings import Goal, OCPSettings
+from planner.ocp.transcription import ConstantAccelerationCollocation
+
+__all__ = ["OCP", "TORQUE_ENVELOPE", "ConstantAccelerationCollocation", "Goal", "OCPSettings"]
