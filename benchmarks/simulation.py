@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import machine, peak_rss_mib
-from dynamics.compiled_rhs import ground_kernels, space_kernels
+from dynamics.outcome import Status
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel, fixed_base_robot, space_robot
-from dynamics.simulate import TorqueSeries, simulate_ground, simulate_space
+from dynamics.simulate import TorqueSeries, ground_kernels, simulate_ground, simulate_space, space_kernels
 from dynamics.testbed import suspension_for
 
 START_ARM = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]
@@ -132,11 +132,11 @@ def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "
             result, wall, cpu = _timed(_ground_call(robot, duration, scale, backend))
         except ValueError as error:   # initial state out of the suspension's reach
             return {"case": name, "error": str(error)}
-        if result.success or "suspension" not in result.message or scale < 0.1:
+        if result.ok or "suspension" not in result.message or scale < 0.1:
             break
         scale /= 2
     return {"case": f"{name} [{backend}]", "backend": backend, "kernel_build_s": build_s,
-            "status": result.status, "message": result.message, "torque_amplitude_scale": scale,
+            "status": result.status.value, "message": result.message, "torque_amplitude_scale": scale,
             "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
@@ -157,7 +157,7 @@ def bench_space(duration: float, repeat: int, backend: str = "compiled") -> dict
     drift = np.abs(h[-1] - h[0])
     absolute = float(np.linalg.norm(h[-1] - h[0]))
     return {"case": f"space/free-floating [{backend}]", "backend": backend, "kernel_build_s": build_s,
-            "status": result.status, "message": result.message,
+            "status": result.status.value, "message": result.message,
             "torque_amplitude_scale": 1.0, "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
@@ -207,7 +207,7 @@ def table(result: dict[str, Any]) -> str:
             continue
         rel = "-" if r["momentum_drift_rel"] is None else f"{r['momentum_drift_rel']:.2e}"
         ab = "-" if r["momentum_drift_abs"] is None else f"{r['momentum_drift_abs']:.2e}"
-        status = "ok" if r["status"] == 0 else r["message"]
+        status = "ok" if r["status"] == Status.OK.value else r["message"]
         if r.get("torque_amplitude_scale", 1.0) != 1.0:
             status += f" (torques x{r['torque_amplitude_scale']:g})"
         if r.get("events"):

@@ -8,18 +8,14 @@ momentum equations (zero momentum) and is stored at the knots.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from dynamics.outcome import Outcome, Status
 
-class PlanStatus(enum.Enum):
-    """Outcome of a plan, with the word used in report.json."""
-
-    OK = "ok"
-    INFEASIBLE = "infeasible"
-    FAILED = "failed"
+PlanStatus = Status
+"""A plan's status is the project's one :class:`dynamics.outcome.Status` (ok, infeasible, failed)."""
 
 
 @dataclass(frozen=True)
@@ -99,7 +95,7 @@ class SolverStats:
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(Outcome):
     """A planned manoeuvre.
 
     - status, message: outcome and a human sentence.

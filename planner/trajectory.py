@@ -32,8 +32,7 @@ class Samples:
 
 def sample_plan(plan: Plan, robot: RobotModel, times: np.ndarray) -> Samples:
     """The plan at ``times`` (s, inside [0, duration]); after the end the robot rests."""
-    model = robot.model.copy()
-    model.gravity = pin.Motion.Zero()
+    model = robot.with_gravity(0.0)
     data = model.createData()
     times = np.asarray(times, dtype=float)
     knots, n_int = plan.t_knots, plan.a_arm.shape[0]

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from dynamics.simulate import SimulationResult, TorqueSeries, simulate_ground, simulate_space
+from dynamics.outcome import Outcome, Status
+from dynamics.simulate import GroundResult, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from planner.limits import Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
@@ -31,11 +32,12 @@ TRACKING_STIFFNESS_S2 = 100.0
 
 
 @dataclass(frozen=True)
-class Verification:
-    """Outcome of the check: ``ok``, the limits on the 1 ms grid, the fidelity figures
-    (DESIGN.md §5 keys) and the series behind them (arm joints, 1 ms grid)."""
+class Verification(Outcome):
+    """Outcome of the check: ``status`` (ok, or failed with the reasons in ``message``), the
+    limits on the 1 ms grid, the fidelity figures (DESIGN.md §5 keys) and the series behind
+    them (arm joints, 1 ms grid)."""
 
-    ok: bool
+    status: Status
     limits: tuple[LimitReport, ...]
     fidelity: dict[str, float]
     t: np.ndarray
@@ -43,7 +45,7 @@ class Verification:
     q_space: np.ndarray
     q_ground: np.ndarray
     space: SimulationResult
-    ground: SimulationResult
+    ground: GroundResult
     message: str
 
     def violated(self) -> list[LimitReport]:
@@ -87,7 +89,7 @@ def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _observations(setup: Setup, space: SimulationResult, ground: SimulationResult,
+def _observations(setup: Setup, space: SimulationResult, ground: GroundResult,
                   fine: RigSchedule) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
     """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what the
     space run's motors apply, the joints of both runs, the rig schedule's suspension arms, and
@@ -95,8 +97,6 @@ def _observations(setup: Setup, space: SimulationResult, ground: SimulationResul
     robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
     both_t = np.concatenate([space.t, ground.t])
-    assert ground.suspension_q is not None and ground.wire_inclination is not None \
-        and ground.wire_tension is not None
     return {
         Quantity.ARM_TORQUE: (space.tau, space.t),
         Quantity.ARM_SPEED: (np.vstack([space.v[:, arm_v], ground.v[:, arm_v]]), both_t),
@@ -112,7 +112,7 @@ def _observations(setup: Setup, space: SimulationResult, ground: SimulationResul
     }
 
 
-def _limits(setup: Setup, space: SimulationResult, ground: SimulationResult, fine: RigSchedule) -> list[LimitReport]:
+def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule) -> list[LimitReport]:
     observed = _observations(setup, space, ground, fine)
     reports = []
     for entry in limits_for(Stage.VERIFY):
@@ -153,9 +153,10 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         "planned_base_attitude_drift_rad": planned_drift,
     }
     problems = [limit.describe() for limit in limits if not limit.ok]
-    problems += [f"simulation stopped: {r.message}" for r in (space, ground) if not r.success]
+    problems += [f"simulation stopped: {r.message}" for r in (space, ground) if not r.ok]
     problems += [f"rig event {e.kind} on {e.name} at {e.time_s:.3f} s" for e in ground.events]
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
-    return Verification(ok=not problems, limits=limits, fidelity=fidelity, t=t, q_plan=planned.q[:, arm_q],
+    return Verification(status=Status.FAILED if problems else Status.OK, limits=limits, fidelity=fidelity, t=t,
+                        q_plan=planned.q[:, arm_q],
                         q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q], space=space, ground=ground,
                         message=message)

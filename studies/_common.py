@@ -24,7 +24,7 @@ import numpy as np
 
 from dynamics.params import RigParams, TwoLinkParams
 from dynamics.robot import RobotModel, two_link_arm
-from dynamics.simulate import SimulationResult, simulate_ground, simulate_space
+from dynamics.simulate import GroundResult, SimulationResult, simulate_ground, simulate_space
 from dynamics.testbed import suspension_for
 
 matplotlib.use("Agg")
@@ -77,7 +77,7 @@ class Fig9Run:
     rig: RigParams
     torque: BangBang
     space: SimulationResult
-    ground: SimulationResult
+    ground: GroundResult
 
     @property
     def nominal_tensions_N(self) -> np.ndarray:
@@ -93,7 +93,7 @@ def fig09_run() -> Fig9Run:
     span = (0.0, FIG09_DURATION_S)
     space = simulate_space(robot, FIG09_TORQUE, span, q0, v0)
     ground = simulate_ground(robot, rig, suspension_for(robot, rig), FIG09_TORQUE, span, q0, v0)
-    if not (space.success and ground.success):
+    if not (space.ok and ground.ok):
         raise RuntimeError(f"Fig. 9 simulation failed: space: {space.message}; ground: {ground.message}")
     return Fig9Run(robot=robot, rig=rig, torque=FIG09_TORQUE, space=space, ground=ground)
 

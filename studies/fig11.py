@@ -32,10 +32,7 @@ PRISMATIC = (1, 3)
 
 def following_error(run: Fig9Run) -> np.ndarray:
     """Suspension-arm following error, shape (K, 4): φ_L1 rad, d_sL1 m, φ_L2 rad, d_sL2 m."""
-    error = run.ground.following_error
-    if error is None:
-        raise RuntimeError("the ground simulation recorded no following error")
-    return error
+    return run.ground.following_error
 
 
 def figures(run: Fig9Run) -> dict[str, float]:

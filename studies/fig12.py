@@ -21,8 +21,6 @@ from studies._common import WIRE_LABELS, Fig9Run, fig09_run, main, panels, save_
 def wire_vectors_m(run: Fig9Run) -> np.ndarray:
     """Gimbal → suspension-point vectors in W in m, shape (K, nw, 3)."""
     ground = run.ground
-    if ground.suspension_xyz is None:
-        raise RuntimeError("the ground simulation recorded no suspension points")
     data = run.robot.model.createData()
     gimbals = np.array([gimbal_positions(run.robot, data, q) for q in ground.q])
     return ground.suspension_xyz - gimbals
@@ -36,8 +34,6 @@ def plane_inclinations_rad(run: Fig9Run) -> tuple[np.ndarray, np.ndarray]:
 
 def figures(run: Fig9Run) -> dict[str, float]:
     """Largest wire inclination from the vertical in rad."""
-    if run.ground.wire_inclination is None:
-        raise RuntimeError("the ground simulation recorded no wire inclination")
     return {"max_inclination_rad": float(np.max(run.ground.wire_inclination))}
 
 

@@ -39,8 +39,6 @@ FFT_LENGTH = 2**16
 
 def tension_variation_N(run: Fig9Run) -> np.ndarray:
     """Tension minus its equilibrium per wire in N, shape (K, nw)."""
-    if run.ground.wire_tension is None:
-        raise RuntimeError("the ground simulation recorded no wire tension")
     return run.ground.wire_tension - run.nominal_tensions_N
 
 

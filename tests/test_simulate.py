@@ -1,11 +1,21 @@
 """Forward simulation: invariants in 0 g, the paper's central claim on the ideal rig, bad input."""
 
+from dataclasses import fields
+
 import numpy as np
 import pytest
 
+from dynamics.outcome import Status
 from dynamics.params import RigParams, TensionLoopParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
-from dynamics.simulate import SuspensionSchedule, TorqueSeries, simulate_ground, simulate_space
+from dynamics.simulate import (
+    GroundResult,
+    SimulationResult,
+    SuspensionSchedule,
+    TorqueSeries,
+    simulate_ground,
+    simulate_space,
+)
 from dynamics.testbed import suspension_for
 from dynamics.wires import gimbal_positions
 
@@ -33,7 +43,7 @@ def test_free_floating_momentum_is_conserved_over_a_5s_manoeuvre():
     v0[6:] = 0.05
     tau = _bang_bang([3.0, 4.0, 2.0, 0.5, 0.5, 0.2, -3.0, 2.0, 2.0, 0.5, -0.5, 0.2], 2.5, 5.0)
     result = simulate_space(robot, tau, (0.0, 5.0), _dual_arm_start(robot), v0, record_every=100)
-    assert result.success
+    assert result.ok
     h0 = result.momentum[0]
     drift = np.abs(result.momentum - h0).max(axis=0)
     assert np.all(drift[:3] <= MOMENTUM_REL_TOL * np.linalg.norm(h0[:3]))
@@ -89,7 +99,7 @@ def test_real_rig_approaches_space_as_its_imperfections_vanish():
     for loop in (TensionLoopParams(), TensionLoopParams(pulley_friction_N=0.0, effective_mass_kg=0.0)):
         rig = RigParams(tension_loop=loop)
         ground = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 2.5), q0, v0)
-        assert ground.success and ground.events == ()
+        assert ground.ok and ground.events == ()
         assert ground.wire_inclination.max() < 5e-3
         assert np.abs(ground.following_error).max() < 1e-2
         errors.append(np.abs(ground.q - space.q).max())
@@ -125,9 +135,10 @@ def test_a_suspension_schedule_drives_the_suspension_arms():
 @pytest.mark.parametrize(
     ("call", "text"),
     [
-        (lambda r: simulate_space(r, TorqueSeries([0.0, 1.0], np.zeros((2, 3))), (0, 1), r.neutral(), np.zeros(2)),
+        (lambda r: simulate_space(r, TorqueSeries(np.array([0.0, 1.0]), np.zeros((2, 3))), (0, 1), r.neutral(),
+                                  np.zeros(2)),
          "TorqueSeries.tau has 3 columns: the robot has 2 arm joints"),
-        (lambda r: TorqueSeries([0.0, 1.0], np.zeros((3, 2))), r"TorqueSeries.tau has shape \(3, 2\)"),
+        (lambda r: TorqueSeries(np.array([0.0, 1.0]), np.zeros((3, 2))), r"TorqueSeries.tau has shape \(3, 2\)"),
         (lambda r: simulate_space(r, lambda t, q, v: np.zeros(2), (0, 1), np.array([np.nan, 0.0]), np.zeros(2)),
          "q0 and v0 must be finite"),
         (lambda r: simulate_space(r, lambda t, q, v: np.zeros(2), (0, 1), r.neutral(), np.zeros(2), dt=-1e-3),
@@ -151,7 +162,7 @@ def test_a_fixed_base_dual_arm_ground_run_has_all_four_wires():
     tau = _bang_bang([1.0, 2.0, 1.0, 0.0, 0.2, 0.0] * 2, 0.2, 0.4)
     result = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.4), _dual_arm_start(robot),
                              np.zeros(12), record_every=10)
-    assert result.success
+    assert result.ok
     assert result.wire_tension.shape == (41, 4) and result.suspension_q.shape == (41, 8)
 
 
@@ -166,14 +177,15 @@ def _cosine_torques(n, t):
 
 
 def _assert_backends_agree(compiled, numeric):
-    assert (compiled.status, compiled.message, compiled.events) == (numeric.status, numeric.message, numeric.events)
-    for name in ("t", "q", "v", "tau", "momentum", "kinetic_energy", "suspension_q", "suspension_ref",
-                 "following_error", "wire_tension", "wire_length", "wire_inclination", "suspension_xyz"):
+    assert type(compiled) is type(numeric)
+    assert (compiled.status, compiled.message, compiled.n_steps) == (numeric.status, numeric.message, numeric.n_steps)
+    assert getattr(compiled, "events", ()) == getattr(numeric, "events", ())
+    series = [f.name for f in fields(compiled) if isinstance(getattr(compiled, f.name), np.ndarray)]
+    assert {"t", "q", "momentum"} <= set(series)
+    for name in series:
         a, b = getattr(compiled, name), getattr(numeric, name)
-        assert (a is None) == (b is None), name
-        if a is not None:
-            assert a.shape == b.shape, name
-            np.testing.assert_allclose(a, b, rtol=0.0, atol=BACKEND_AGREEMENT_TOL, err_msg=name)
+        assert a.shape == b.shape, name
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=BACKEND_AGREEMENT_TOL, err_msg=name)
 
 
 @pytest.mark.parametrize("series", [True, False], ids=["TorqueSeries", "callable"])
@@ -202,7 +214,7 @@ def test_compiled_ground_backend_equals_numeric(make_robot, series):
                             np.zeros(robot.model.nv), record_every=1, backend=backend)
             for backend in ("compiled", "numeric")]
     _assert_backends_agree(*runs)
-    assert runs[0].success and np.abs(runs[0].suspension_q - runs[0].suspension_q[0]).max() > 1e-3
+    assert runs[0].ok and np.abs(runs[0].suspension_q - runs[0].suspension_q[0]).max() > 1e-3
 
 
 def test_compiled_ground_backend_follows_a_schedule_and_the_ideal_rig_like_numeric():
@@ -227,14 +239,38 @@ def test_an_unknown_backend_is_refused():
 
 
 def test_without_a_compiler_the_compiled_backend_warns_and_runs_numeric(monkeypatch):
-    import dynamics.compiled_rhs
+    import dynamics.simulate.kernels
 
     def no_gcc(robot, cache_dir=None):
         raise RuntimeError("compiler not found while running gcc")
-    monkeypatch.setattr(dynamics.compiled_rhs, "space_kernels", no_gcc)
+    monkeypatch.setattr(dynamics.simulate.kernels, "space_kernels", no_gcc)
     robot = two_link_arm()
     tau = _bang_bang([0.0, 1.0], 0.05, 0.1)
     with pytest.warns(RuntimeWarning, match="running backend='numeric': compiler not found"):
         fallback = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2))
     numeric = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2), backend="numeric")
     np.testing.assert_array_equal(fallback.q, numeric.q)
+
+
+def test_space_results_carry_no_rig_series_and_ground_results_all_of_them():
+    robot = two_link_arm()
+    rig = RigParams()
+    tau = _bang_bang([0.0, 1.0], 0.05, 0.1)
+    space = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2))
+    ground = simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.1), robot.neutral(), np.zeros(2))
+    assert type(space) is SimulationResult and not hasattr(space, "wire_tension")
+    assert isinstance(ground, GroundResult)
+    assert (space.status, ground.status) == (Status.OK, Status.OK) and space.ok and ground.ok
+    assert ground.wire_tension.shape == (101, 2) and ground.suspension_xyz.shape == (101, 2, 3)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numeric"])
+def test_a_simulation_that_blows_up_fails_and_says_when(backend):
+    robot = two_link_arm()
+
+    def tau(t, q, v):
+        return np.zeros(2) if t < 0.0095 else np.full(2, np.inf)
+    result = simulate_space(robot, tau, (0.0, 0.1), robot.neutral(), np.zeros(2), backend=backend)
+    assert result.status is Status.FAILED and not result.ok
+    assert result.message == "state became non-finite at t = 0.0110 s"
+    assert result.t[-1] == pytest.approx(0.010) and np.all(np.isfinite(result.q))

@@ -65,15 +65,17 @@ class PointKernels:
         nq, n = robot.model.nq, len(robot.arm_joint_names)
         q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
         z = ca.vertcat(q, v_arm, a_arm)
-        v_base, v, _, tau, qdot = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
-        base_velocity = ca.Function("base_velocity", [q, v_arm], [v_base])
-        g, g_dot, g_ddot, s, s_dot, s_ddot, force = rig_kinematics(sym, robot, setup.arms, q, v_arm, a_arm, qdot)
+        motion = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
+        tau = motion.tau
+        base_velocity = ca.Function("base_velocity", [q, v_arm], [motion.v_base])
+        rig_motion = rig_kinematics(sym, robot, setup.arms, q, v_arm, a_arm, motion.qdot)
+        g, g_dot = rig_motion.g, rig_motion.g_dot
         horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
         inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
-        tension = setup.nominal_tensions_N + rig.tension_loop.ripple_gain_kg * g_ddot[2, :].T
-        expressions = {Quantity.ARM_TORQUE: tau, Quantity.SUSPENSION_ACCELERATION: s_ddot,
-                       Quantity.SUSPENSION_EFFORT: force, Quantity.WIRE_TENSION: tension,
-                       Quantity.SUSPENSION_POSITION: s, Quantity.SUSPENSION_SPEED: s_dot,
+        tension = setup.nominal_tensions_N + rig.tension_loop.ripple_gain_kg * rig_motion.g_ddot[2, :].T
+        expressions = {Quantity.ARM_TORQUE: tau, Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot,
+                       Quantity.SUSPENSION_EFFORT: rig_motion.force, Quantity.WIRE_TENSION: tension,
+                       Quantity.SUSPENSION_POSITION: rig_motion.sigma, Quantity.SUSPENSION_SPEED: rig_motion.sigma_dot,
                        Quantity.GIMBAL_HEIGHT: g[2, :].T, Quantity.WIRE_INCLINATION: inclination.T}
         self.interval, self.knot = _point_quantities(limits)
         missing = [q.key for q in self.interval + self.knot if q not in expressions]
@@ -103,7 +105,7 @@ class PointKernels:
         self.torque = build(ca.Function("torque", [z], [tau]), True)
         self.point_vjp = build(ca.Function("point_vjp", [z, mu], [ca.jtimes(point, z, mu, True)]), False)
         self.step = build(ca.Function("step", [z, h], [ca.vertcat(q_next, v_next)]), True)
-        self.velocity = build(ca.Function("velocity", [q, v_arm], [v]), False)
+        self.velocity = build(ca.Function("velocity", [q, v_arm], [motion.v]), False)
         self.compiled = bool(self.libraries)
 
     def _compiler(self, compile_kernels: bool) -> Callable[[ca.Function, bool], ca.Function]:

@@ -1,0 +1,113 @@
+"""Simulation of the robot on the ground rig: 1 g, wires, tension servos, suspension arms.
+
+The arms move in 1 g, wires pull the gimbals towards the suspension points that the
+suspension arms' servos place, tensions follow the tension-servo model.  The base is
+held by the rig (fixed-base model) or, for a free-flyer model, emulated: its motion
+follows the space equations of the base (no gravity, no wires on the base rows),
+integrated with the arm's actual motion, as the paper's rig does numerically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+
+import numpy as np
+
+from dynamics.params import RigParams
+from dynamics.robot import RobotModel
+from dynamics.simulate import kernels
+from dynamics.simulate.ground_compiled import run_ground_kernels
+from dynamics.simulate.inputs import (
+    SuspensionSchedule,
+    TorqueCallable,
+    TorqueSeries,
+    check_backend,
+    check_state,
+    time_grid,
+    torque_function,
+)
+from dynamics.simulate.integrator import rk4_step
+from dynamics.simulate.numeric import GroundRhs, Reference, SuspensionRig
+from dynamics.simulate.ops import NUMPY
+from dynamics.simulate.results import GroundResult, Recorder, non_finite_message, reference_failure_message
+from dynamics.suspension import SuspensionArm
+from dynamics.wires import constant_tensions
+
+
+def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[SuspensionArm],
+                    tau: TorqueCallable | TorqueSeries, t_span: Sequence[float], q0: np.ndarray,
+                    v0: np.ndarray, dt: float = 1e-3, tensions_N: np.ndarray | None = None,
+                    schedule: SuspensionSchedule | None = None, ideal: bool = False,
+                    record_every: int = 1, backend: str = "compiled") -> GroundResult:
+    """Simulate the robot on the ground rig in 1 g with the wires.
+
+    - ``suspension_arms``: one per arm, in wire order (wire k hangs from arm k // 2,
+      point k % 2 + 1).
+    - ``tensions_N``: nominal tensions (nw,) in N; default the constant
+      gravity-cancelling solution (:func:`dynamics.wires.constant_tensions`).
+    - ``schedule``: suspension-joint references at the rig's sampling period; None:
+      the rig computes them every sample from the measured arm (IK of the gimbals,
+      their rate, and a backward difference for the acceleration), as the paper's DSP.
+    - ``ideal``: wires exactly vertical and tensions exactly constant (no servos),
+      the paper's ideal: equals the space simulation for rigid links.
+    Other arguments as :func:`dynamics.simulate.simulate_space`.  ``dt`` must divide the
+    sampling period.
+    """
+    check_backend(backend)
+    q0, v0 = check_state(robot, q0, v0)
+    grid = time_grid(t_span, dt)
+    torque = torque_function(robot, tau)
+    per_sample = int(round(rig.sample_period_s / dt))
+    if per_sample < 1 or abs(per_sample * dt - rig.sample_period_s) > 1e-12:
+        raise ValueError(f"dt = {dt!r}: must divide the rig's sampling period {rig.sample_period_s} s")
+    nw = len(robot.gimbal_frames)
+    if len(suspension_arms) * 2 != nw:
+        raise ValueError(f"{len(suspension_arms)} suspension arms given: the robot has {nw} wires, "
+                         f"two per suspension arm")
+    nominal = (constant_tensions(robot, rig.gravity_m_s2).tensions_N if tensions_N is None
+               else np.asarray(tensions_N, dtype=float))
+    if nominal.shape != (nw,):
+        raise ValueError(f"tensions_N has shape {nominal.shape}: expected ({nw},)")
+    susp = SuspensionRig(suspension_arms, rig)
+    rhs = GroundRhs(robot, rig, susp, nominal, ideal)
+    x = np.concatenate([q0, v0])
+    if not ideal:
+        try:
+            start = rhs.measured_reference(x, None)
+        except ValueError as error:
+            raise ValueError(f"initial state: the suspension arms cannot follow the gimbals: {error}") from error
+        x = np.concatenate([x, np.zeros(2 * nw), start[0], start[1]])
+    recorder = Recorder(rhs.dyn, record_every)
+    found = (kernels.available(lambda: kernels.ground_kernels(robot, rig, suspension_arms, ideal, per_sample))
+             if backend == "compiled" else None)
+    if found is not None:
+        failure = run_ground_kernels(found, rhs, tau, torque, grid, x, dt, schedule, recorder, per_sample)
+    else:
+        failure = _run_numeric(rhs, torque, grid, x, dt, schedule, recorder, per_sample)
+    return recorder.ground_result(failure, robot, rig.wires, susp)
+
+
+def _run_numeric(rhs: GroundRhs, torque: TorqueCallable, grid: np.ndarray, x: np.ndarray, dt: float,
+                 schedule: SuspensionSchedule | None, recorder: Recorder, per_sample: int) -> str:
+    """:func:`simulate_ground`'s time loop on the Pinocchio RHS; returns why it stopped
+    ("" when it reached the end)."""
+    lay = rhs.layout
+    reference: Reference | None = None
+    for k, t in enumerate(grid):
+        held_tau = torque(t, x[lay.q], x[lay.v])
+        if not rhs.ideal and k % per_sample == 0:
+            try:
+                reference = (schedule.sample(t) if schedule is not None
+                             else rhs.measured_reference(x, None if reference is None else reference[1]))
+            except ValueError as error:
+                recorder.record(k, t, x[lay.q], x[lay.v], held_tau, **rhs.row(x, None))
+                return reference_failure_message(t, error)
+        row = rhs.row(x, None if reference is None else reference[0]) if k % recorder.every == 0 else {}
+        recorder.record(k, t, x[lay.q], x[lay.v], held_tau, **row)
+        if k == grid.size - 1:
+            break
+        x = rk4_step(partial(rhs.rate, tau_arm=held_tau, reference=reference), x, dt, rhs.robot.floating, NUMPY)
+        if not np.all(np.isfinite(x)):
+            return non_finite_message(t + dt)
+    return ""

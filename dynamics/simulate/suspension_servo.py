@@ -1,0 +1,55 @@
+"""The suspension-joint servo law of the rig, written once for NumPy and CasADi.
+
+Each suspension joint follows its reference ``(r, ṙ, r̈)`` (held over a rig sample)
+with a second-order position loop and feed-forward,
+``a = r̈ + k_d (ṙ − v) + k_p (r − q)``, ``k_p = ω²``, ``k_d = 2ζω`` (ω = 2π × bandwidth),
+saturated by the joint's acceleration limit and by its actuator limit over its
+diagonal inertia, then by its speed limit (the acceleration that reaches the limit
+speed within a tenth of the sampling period).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dynamics.params import RigParams
+from dynamics.simulate.ops import ArrayOps
+
+
+@dataclass(frozen=True)
+class ServoLaw:
+    """Gains and limits of the ``4·ns`` suspension joints of ``ns`` arms, in joint order.
+
+    - kp (1/s²), kd (1/s): position and velocity gains, shape (4·ns,).
+    - speed, acceleration, force: joint limits (rad/s | m/s, rad/s² | m/s², N·m | N), (4·ns,).
+    - speed_time_s: time (s) in which the speed limit is enforced.
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+    speed: np.ndarray
+    acceleration: np.ndarray
+    force: np.ndarray
+    speed_time_s: float
+
+    @classmethod
+    def of_rig(cls, rig: RigParams, n_arms: int) -> ServoLaw:
+        """The servo law of ``n_arms`` suspension arms with ``rig.suspension_arm``'s parameters."""
+        p = rig.suspension_arm
+        omega = 2.0 * np.pi * np.tile(p.servo_bandwidth_hz, n_arms)
+        return cls(kp=omega**2, kd=2.0 * p.servo_damping_ratio * omega, speed=np.tile(p.speed_limits, n_arms),
+                   acceleration=np.tile(p.acceleration_limits, n_arms), force=np.tile(p.force_limits, n_arms),
+                   speed_time_s=0.1 * rig.sample_period_s)
+
+    def acceleration_of(self, q_s: Any, v_s: Any, r: Any, r_dot: Any, r_ddot: Any, inertia: Any,
+                        ops: ArrayOps) -> Any:
+        """Joint accelerations (4·ns,) commanded at joints ``q_s``, rates ``v_s`` towards the
+        reference ``r, r_dot, r_ddot``, with ``inertia`` (4·ns,) the diagonal of each arm's
+        mass matrix (kg | kg·m²); NumPy arrays or CasADi expressions with the matching ``ops``."""
+        command = r_ddot + self.kd * (r_dot - v_s) + self.kp * (r - q_s)
+        bound = ops.minimum(self.acceleration, self.force / inertia)
+        command = ops.clip(command, -bound, bound)
+        return ops.clip(command, (-self.speed - v_s) / self.speed_time_s, (self.speed - v_s) / self.speed_time_s)
