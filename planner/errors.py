@@ -8,8 +8,27 @@ what is allowed, so that a caller can point at the offending line.
 
 from __future__ import annotations
 
+import re
+
 OVERRIDE_FILE = "--set"
 """The ``file`` of a ScenarioError raised by a command-line override."""
+
+CONTROL_CHARACTERS = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+"""C0 and C1 control characters (NUL, newline, escape, ...)."""
+
+
+SHOWN_VALUE_CHARS = 240
+"""Longest ``repr`` of a value a message shows; a longer one is cut and ends in "..."."""
+
+
+def printable(text: str) -> str:
+    """``text``, or its ``repr`` if it holds control characters, so that a message stays one line."""
+    return repr(text) if CONTROL_CHARACTERS.search(text) else text
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= SHOWN_VALUE_CHARS else text[:SHOWN_VALUE_CHARS] + "..."
 
 
 class PlannerError(Exception):
@@ -24,7 +43,8 @@ class ScenarioError(InputError):
     """A scenario value that is not allowed.
 
     Attributes:
-    - file: the scenario's TOML file, or ``"--set"`` for a command-line override.
+    - file: the scenario's TOML file, ``"--set"`` for a command-line override, or the
+      ``report.json`` a resolved scenario was read from.
     - key: dotted path of the value (``"limits.torque_scale"``, ``"start.left[2]"``),
       ``"<toml>"`` for malformed TOML, ``"<scenario>"`` for a scenario not found.
     - value: the value as given (TOML types).
@@ -36,7 +56,7 @@ class ScenarioError(InputError):
         self.key = key
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{self.file}: {key} = {value!r}: {allowed}")
+        super().__init__(f"{printable(self.file)}: {printable(key)} = {_shown(value)}: {allowed}")
 
     def __reduce__(self) -> tuple[type, tuple[object, ...]]:
         return type(self), (self.file, self.key, self.value, self.allowed)

@@ -144,7 +144,7 @@ def _restart_points(problem: _Problem) -> np.ndarray:
     return rng.uniform(lower, upper, size=(RESTARTS, len(lower)))
 
 
-def solve_position_ik(robot: RobotModel, ee_frame: str, target_W: Sequence[float],
+def solve_position_ik(robot: RobotModel, ee_frame: str, target_W: Sequence[float] | np.ndarray,
                       q_start: np.ndarray, arm_joints: Sequence[str],
                       tolerance_m: float = POSITION_TOLERANCE_M) -> IKResult:
     """Arm joints placing frame ``ee_frame`` at ``target_W`` (m, in W), nearest ``q_start``.

@@ -18,10 +18,7 @@ from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
 from dynamics.wires import constant_tensions
 from planner.plan import Plan
-from planner.problem import ResolvedTargets, Scenario, resolve_targets
-
-FINE_STEP_S = 1e-3
-"""Verification grid and simulation step, s."""
+from planner.problem import FINE_STEP_S, ResolvedTargets, Scenario, resolve_targets
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from planner.errors import InputError, PlannerError, ScenarioError, UnreachableT
 from planner.ik import solve_position_ik
 from planner.problem import (
     BUILTIN_DIR,
+    LIMIT_RANGES,
     Limits,
     Weights,
     builtin_scenarios,
@@ -99,7 +101,7 @@ def test_two_link_goal_is_the_papers_joint_move() -> None:
 
 SPACE_ROBOT = space_robot()
 TWO_LINK = two_link_arm()
-IK_CASES = {
+IK_CASES: dict[str, tuple[RobotModel, str, dict[str, tuple[float, ...]]]] = {
     "left": (SPACE_ROBOT, "left", load_scenario("dual-arm-reach").start),
     "right": (SPACE_ROBOT, "right", load_scenario("dual-arm-reach").start),
     "two-link": (TWO_LINK, "arm", {"arm": (0.3, 0.6)}),
@@ -160,10 +162,12 @@ def test_ik_rejects_an_unknown_joint() -> None:
 
 
 def test_set_overrides_nested_keys() -> None:
-    scenario = load_scenario("dual-arm-reach", ["limits.torque_scale=0.1", "rig.suspension_height_m=2.8",
+    scenario = load_scenario("dual-arm-reach", ["limits.torque_scale=0.1", "limits.gravity_margin_Nm=0.25",
+                                                "rig.suspension_height_m=2.8",
                                                 "goal.left.position=[1.55, 0.45, 0.95]",
                                                 "duration=min", "description=a bare string"])
     assert scenario.limits.torque_scale == 0.1
+    assert scenario.limits.gravity_margin_Nm == 0.25
     assert scenario.limits.speed_scale == 1.0
     assert scenario.goal["left"].position_m == (1.55, 0.45, 0.95)
     assert scenario.goal["right"].position_m == (1.75, -0.25, 0.6)
@@ -215,7 +219,15 @@ def test_to_dict_round_trips_through_json(name: str) -> None:
     assert content["duration"] == "min" and content["overrides"] == ["duration=min"]
     assert set(content["weights"]) == {"effort", "base_attitude", "smoothness"}
     assert set(content["limits"]) == {"torque_scale", "speed_scale", "gravity_margin_Nm",
-                                      "inclination_rad", "tension_margin_N"}
+                                      "inclination_rad", "tension_margin_N", "fidelity_rad", "fidelity_ee_m"}
+    assert set(content["rig"]["uncertainty"]) == {"friction_rel", "pulley_inertia_rel", "tension_bias_N",
+                                                  "servo_bandwidth_rel"}
+
+
+def test_every_limit_has_an_allowed_range() -> None:
+    assert set(LIMIT_RANGES) | {"gravity_margin_Nm"} == {f.name for f in fields(Limits)}
+    for name, allowed in LIMIT_RANGES.items():
+        assert allowed.contains(getattr(Limits(), name)), name
 
 
 # --- errors ---------------------------------------------------------------------------
@@ -304,7 +316,7 @@ FILE_ERRORS = {
     "out of range": ("duration = 200.0\n" + MINIMAL, "duration",
                      ["duration = 200.0", "out of range", "(0, 120]"]),
     "negative weight": (MINIMAL + "[weights]\nsmoothness = -1\n", "weights.smoothness",
-                        ["weights.smoothness = -1", "(weight, -) >= 0"]),
+                        ["weights.smoothness = -1", "(weight, -) in [0, 1e+06]"]),
     "wrong array length": (MINIMAL.replace("[1.6, 0.42, 0.9]", "[1.6, 0.42]"), "goal.left.position",
                            ["goal.left.position = [1.6, 0.42]", "wrong length 2", "3 numbers in m"]),
     "array entry of the wrong type": (MINIMAL + '[start]\nleft = [0, 0, "1 rad", 0, 0, 0]\n', "start.left[2]",
@@ -350,6 +362,6 @@ def test_an_error_names_set_for_an_overridden_key_and_the_file_otherwise(tmp_pat
                                                          "limits.torque_scale=0.5"]))
     assert (info.value.file, info.value.key) == ("--set", "start.left")
     path = write(tmp_path, "knots = 2\n" + MINIMAL)
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ScenarioError) as file_info:
         load_scenario(path, ["limits.torque_scale=0.5"])
-    assert (info.value.file, info.value.key) == (str(path), "knots")
+    assert (file_info.value.file, file_info.value.key) == (str(path), "knots")

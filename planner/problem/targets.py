@@ -1,0 +1,132 @@
+"""Resolving a scenario's targets: full configurations, the IK of position goals, and
+whether the rig's suspension arms can follow the gimbals there.
+
+Errors are :class:`~planner.errors.UnreachableTargetError`, naming the scenario's
+file (``"--set"`` for an overridden key), the key of the target, its value and
+why it cannot be reached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from dynamics.errors import SuspensionReachError
+from dynamics.robot import RobotModel
+from dynamics.testbed import suspension_for
+from dynamics.wires import gimbal_positions
+from planner.ik import POSITION_TOLERANCE_M, solve_position_ik
+from planner.problem.read import override_keys
+from planner.problem.scenario import ArmGoal, RobotArm, Scenario, robot_arms
+from planner.problem.validate import Context
+
+
+@dataclass(frozen=True)
+class ResolvedTargets:
+    """Start, goal and waypoints as full Pinocchio configurations (free-flyer base at identity).
+
+    - start_q, goal_q: shape (nq,).
+    - waypoints_q: the configurations (nq,) to pass through before the goal;
+      with m of them, waypoint k (from 0) is at t = (k + 1)/(m + 1)·T.
+    """
+
+    start_q: np.ndarray
+    goal_q: np.ndarray
+    waypoints_q: tuple[np.ndarray, ...]
+
+
+def _context_of(scenario: Scenario) -> Context:
+    file = str(scenario.source) if scenario.source is not None else scenario.name
+    folder = scenario.source.parent if scenario.source is not None else Path.cwd()
+    return Context(file, folder, override_keys(scenario.overrides))
+
+
+def _arm_reach(robot: RobotModel, arm: RobotArm, q: np.ndarray) -> tuple[str, np.ndarray, float]:
+    """First joint of the arm, its position in W (m) at q, and the arm's length from it to the ee (m)."""
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    frame = model.frames[robot.frame_id(arm.ee_frame)]
+    first = model.getJointId(arm.joint_names[0])
+    chain = [j for j in model.supports[frame.parentJoint] if j > first]
+    length = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in chain)
+    length += np.linalg.norm(frame.placement.translation)
+    return arm.joint_names[0], data.oMi[first].translation.copy(), float(length)
+
+
+def _solve_goal(ctx: Context, robot: RobotModel, arm: RobotArm, goal: ArmGoal, q: np.ndarray) -> np.ndarray:
+    """q with the arm at its goal: joints as given or the IK of the position target."""
+    if goal.position_m is None:
+        q = q.copy()
+        q[[robot.model.joints[robot.model.getJointId(n)].idx_q for n in arm.joint_names]] = goal.joints_rad
+        return q
+    result = solve_position_ik(robot, arm.ee_frame, goal.position_m, q, arm.joint_names)
+    if not result.success:
+        joint, shoulder, reach = _arm_reach(robot, arm, q)
+        distance = float(np.linalg.norm(np.array(goal.position_m) - shoulder))
+        ctx.unreachable(f"goal.{arm.name}.position", list(goal.position_m),
+                        f"unreachable: the IK leaves the end effector {result.residual_m:.4g} m from the "
+                        f"target (allowed {POSITION_TOLERANCE_M:g} m); the target is {distance:.3f} m "
+                        f"from {joint} at W ({shoulder[0]:.3f}, {shoulder[1]:.3f}, {shoulder[2]:.3f}) m, "
+                        f"the arm reaches at most {reach:.3f} m from there within its joint ranges",
+                        result.residual_m)
+    return result.q
+
+
+def _check_followable(ctx: Context, scenario: Scenario, robot: RobotModel, q: np.ndarray,
+                      keys: Mapping[str, tuple[str, object]]) -> None:
+    """Raise UnreachableTargetError if a suspension arm cannot follow the gimbals at q.
+
+    ``keys``: robot arm name -> (key, value) to blame for that arm.
+    """
+    gimbals = gimbal_positions(robot, robot.model.createData(), q)
+    arm_of_frame = {g: arm.name for arm in robot_arms(robot) for g in arm.gimbal_frames}
+    for i, suspension in enumerate(suspension_for(robot, scenario.rig_params())):
+        try:
+            suspension.inverse_kinematics(gimbals[2 * i: 2 * i + 2])
+        except SuspensionReachError as error:
+            key, value = keys[arm_of_frame[robot.gimbal_frames[2 * i]]]
+            ctx.unreachable(key, value, f"the suspension arm cannot follow the gimbals: {error}")
+
+
+def _goal_keys(scenario: Scenario) -> dict[str, tuple[str, object]]:
+    """Robot arm name -> (key, value) of its goal, to blame for a suspension failure."""
+    return {arm: ((f"goal.{arm}.position", list(goal.position_m)) if goal.position_m is not None
+                  else (f"goal.{arm}.joints", list(goal.joints_rad or ())))
+            for arm, goal in scenario.goal.items()}
+
+
+def resolve_targets(scenario: Scenario, robot: RobotModel | None = None) -> ResolvedTargets:
+    """Full configurations of the start, the goal (IK for position targets) and the waypoints.
+
+    ``robot``: the scenario's model if already built (``scenario.robot_model()`` otherwise).
+    Raises UnreachableTargetError for a position no IK reaches within
+    POSITION_TOLERANCE_M and for a configuration whose gimbals a suspension arm
+    cannot follow.
+    """
+    robot = scenario.robot_model() if robot is None else robot
+    ctx = _context_of(scenario)
+    arms = robot_arms(robot)
+    if [a.name for a in arms] != list(scenario.start):
+        ctx.fail("robot", scenario.robot, f"the model's arms {[a.name for a in arms]} differ from the "
+                 f"scenario's {list(scenario.start)}")
+    start_q = robot.configuration([x for arm in arms for x in scenario.start[arm.name]])
+    _check_followable(ctx, scenario, robot, start_q,
+                      {a.name: (f"start.{a.name}", list(scenario.start[a.name])) for a in arms})
+    if scenario.waypoints:
+        configurations = []
+        for i, waypoint in enumerate(scenario.waypoints):
+            q = robot.configuration(waypoint)
+            blame = {a.name: (f"waypoints[{i}]", list(waypoint)) for a in arms}
+            _check_followable(ctx, scenario, robot, q, blame)
+            configurations.append(q)
+        return ResolvedTargets(start_q, configurations[-1], tuple(configurations[:-1]))
+    goal_q = start_q
+    for arm in arms:
+        goal_q = _solve_goal(ctx, robot, arm, scenario.goal[arm.name], goal_q)
+    _check_followable(ctx, scenario, robot, goal_q, _goal_keys(scenario))
+    return ResolvedTargets(start_q, goal_q, ())
