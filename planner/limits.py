@@ -16,7 +16,9 @@ the rig (:class:`~planner.setup.Setup`).  Every consumer reads :data:`LIMITS`:
 - ``report.json`` speaks of them by name, unit and labels.
 
 A limit lists the ``stages`` it applies to; a quantity that only a simulation can
-observe (``ground_fidelity`` of the space-vs-ground replay) is ``VERIFY`` only.
+observe (``ground_fidelity``: the ground replay against the space replay, per joint and
+per end effector) is ``VERIFY`` only: the planner meets it with the rig's motor schedule
+(:mod:`planner.compensation`), not with OCP rows.
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ class Quantity(enum.Enum):
     GIMBAL_HEIGHT = ("gimbal_z", 0)             # gimbal height in W, m, (nw,)
     WIRE_INCLINATION = ("inclination", 1)       # wire angle from the vertical, rad, (nw,)
     WIRE_TENSION = ("tension", 2)               # wire tension, N, (nw,)
+    GROUND_JOINT_ERROR = ("ground_minus_space_q", 0)    # arm joints, ground run minus space run, rad, (n,)
+    GROUND_EE_ERROR = ("ground_minus_space_ee", 0)      # end-effector distance, ground vs space, m, (n_ee,)
 
     @property
     def key(self) -> str:
@@ -173,6 +177,19 @@ def _tension(setup: Setup) -> Bounds:
     return np.array(wires.usable_min_N), np.array(wires.usable_max_N)
 
 
+def _end_effectors(setup: Setup) -> list[str]:
+    return list(setup.robot.ee_frames)
+
+
+def _joint_fidelity(setup: Setup) -> Bounds:
+    bound = setup.scenario.limits.fidelity_rad
+    return np.array(-bound), np.array(bound)
+
+
+def _ee_fidelity(setup: Setup) -> Bounds:
+    return np.array(-np.inf), np.array(setup.scenario.limits.fidelity_ee_m)
+
+
 def _torque_planning(setup: Setup, lower: np.ndarray, upper: np.ndarray) -> Bounds:
     return TORQUE_ENVELOPE * lower, TORQUE_ENVELOPE * upper
 
@@ -199,6 +216,10 @@ LIMITS: tuple[Limit, ...] = (
     Limit("gimbal_below_suspension", "m", Quantity.GIMBAL_HEIGHT, _wires, _gimbal_height),
     Limit("wire_inclination", "rad", Quantity.WIRE_INCLINATION, _wires, _inclination),
     Limit("wire_tension", "N", Quantity.WIRE_TENSION, _wires, _tension, _tension_planning),
+    Limit("ground_fidelity", "rad", Quantity.GROUND_JOINT_ERROR, _arm_joints, _joint_fidelity,
+          stages=frozenset({Stage.VERIFY})),
+    Limit("ground_fidelity_ee", "m", Quantity.GROUND_EE_ERROR, _end_effectors, _ee_fidelity,
+          stages=frozenset({Stage.VERIFY})),
 )
 """Every named limit, in report order."""
 

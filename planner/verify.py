@@ -1,15 +1,18 @@
 """Verification by forward simulation: plan vs space vs ground, every limit on a 1 ms grid.
 
 The planned torques (0 g inverse dynamics at the middle of every 1 ms step, held
-over the step) are replayed open loop in the space simulation and in the
-ground-rig simulation.  On the rig the suspension arms follow the measured arm
-(references from the IK of the measured gimbals every 10 ms, as the paper's
-DSP computes them) by default; ``suspension="schedule"`` makes them play the
-plan's rig schedule instead, which adds the open-loop drift of the arm from
-its plan to the wire inclination.  Optionally a joint-space
-tracking controller (PD around the plan plus the planned torque, clipped to the
-DD limits) closes the loop.  Every named limit is checked on the 1 ms grid in
-the simulations; a plan whose check fails is reported as failed.
+over the step) are replayed open loop in the space simulation.  On the rig the DD
+motors apply the rig's motor schedule (:mod:`planner.compensation`: the planned
+torques less the disturbance the rig model predicts), replayed open loop too; the
+planned torques are also replayed on the rig uncompensated, for comparison.  On the
+rig the suspension arms follow the measured arm (references from the IK of the
+measured gimbals every 10 ms, as the paper's DSP computes them) by default;
+``suspension="schedule"`` makes them play the plan's rig schedule instead, which adds
+the open-loop drift of the arm from its plan to the wire inclination.  Optionally a
+joint-space tracking controller (PD around the plan plus the feed-forward, clipped to
+the DD limits) closes the loop.  Every named limit of the table is checked on the 1 ms
+grid on what each run's motors apply and what each run does, ``ground_fidelity``
+(ground against space) included; a plan whose check fails is reported as failed.
 """
 
 from __future__ import annotations
@@ -21,11 +24,15 @@ import pinocchio as pin
 
 from dynamics.outcome import Outcome, Status
 from dynamics.simulate import GroundResult, SimulationResult, TorqueSeries, simulate_ground, simulate_space
+from dynamics.simulate.inputs import TorqueCallable
+from planner.compensation import rig_feedforward
 from planner.limits import Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
 from planner.setup import FINE_STEP_S, Setup, fine_times
 from planner.trajectory import Samples, sample_plan
+
+TorqueInput = TorqueSeries | TorqueCallable
 
 TRACKING_STIFFNESS_S2 = 100.0
 """Tracking controller: joint stiffness per unit inertia, 1/s² (10 rad/s bandwidth); assumed."""
@@ -35,7 +42,8 @@ TRACKING_STIFFNESS_S2 = 100.0
 class Verification(Outcome):
     """Outcome of the check: ``status`` (ok, or failed with the reasons in ``message``), the
     limits on the 1 ms grid, the fidelity figures (DESIGN.md §5 keys) and the series behind
-    them (arm joints, 1 ms grid)."""
+    them: arm joints on the 1 ms grid ``t`` (K,), and ``tau_rig`` (K−1, n) N·m, the rig's motor
+    schedule, each value held over its 1 ms step."""
 
     status: Status
     limits: tuple[LimitReport, ...]
@@ -44,6 +52,7 @@ class Verification(Outcome):
     q_plan: np.ndarray
     q_space: np.ndarray
     q_ground: np.ndarray
+    tau_rig: np.ndarray
     space: SimulationResult
     ground: GroundResult
     message: str
@@ -52,9 +61,19 @@ class Verification(Outcome):
         return [limit for limit in self.limits if not limit.ok]
 
 
-def _torque_input(setup: Setup, plan: Plan, planned: Samples, tracking: bool):
+def planned_torques(setup: Setup, plan: Plan, planned: Samples) -> TorqueSeries:
+    """The plan's torques on the grid of ``planned``: 0 g inverse dynamics at the middle of each
+    step, held over the step (N·m, (K−1, n))."""
     mids = planned.t[:-1] + 0.5 * np.diff(planned.t)
-    feedforward = TorqueSeries(planned.t[:-1], sample_plan(plan, setup.robot, mids).tau, "zoh")
+    return TorqueSeries(planned.t[:-1], sample_plan(plan, setup.robot, mids).tau, "zoh")
+
+
+def _torque_input(setup: Setup, plan: Plan, planned: Samples, tracking: bool) -> TorqueInput:
+    """The space run's torque input: the planned torques, or the tracking controller around them."""
+    return _controlled(setup, planned, planned_torques(setup, plan, planned), tracking)
+
+
+def _controlled(setup: Setup, planned: Samples, feedforward: TorqueSeries, tracking: bool) -> TorqueInput:
     if not tracking:
         return feedforward
     robot = setup.robot
@@ -89,16 +108,35 @@ def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _observations(setup: Setup, space: SimulationResult, ground: GroundResult,
-                  fine: RigSchedule) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
-    """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what the
-    space run's motors apply, the joints of both runs, the rig schedule's suspension arms, and
-    the wires of the ground run."""
+EE_EVERY = 10
+"""End-effector positions are compared every EE_EVERY 1 ms samples (10 ms)."""
+
+
+def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
+    robot = setup.robot
+    model, data = robot.model, robot.model.createData()
+    frames = [robot.frame_id(f) for f in robot.ee_frames]
+    out = np.empty((q.shape[0], len(frames), 3))
+    for k in range(q.shape[0]):
+        pin.framesForwardKinematics(model, data, q[k])
+        out[k] = [data.oMf[f].translation for f in frames]
+    return out
+
+
+EE_EVERY = 10
+"""End-effector positions are compared every EE_EVERY 1 ms samples (10 ms)."""
+
+
+def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
+                  ee_distance: np.ndarray) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
+    """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what both
+    runs' motors apply, the joints of both runs, the rig schedule's suspension arms, the wires of
+    the ground run, and the ground run against the space run (``ee_distance`` (K/EE_EVERY, n_ee) m)."""
     robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
     both_t = np.concatenate([space.t, ground.t])
     return {
-        Quantity.ARM_TORQUE: (space.tau, space.t),
+        Quantity.ARM_TORQUE: (np.vstack([space.tau, ground.tau]), both_t),
         Quantity.ARM_SPEED: (np.vstack([space.v[:, arm_v], ground.v[:, arm_v]]), both_t),
         Quantity.ARM_POSITION: (np.vstack([space.q[:, arm_q], ground.q[:, arm_q]]), both_t),
         Quantity.SUSPENSION_POSITION: (np.vstack([fine.suspension_q, ground.suspension_q]),
@@ -109,11 +147,14 @@ def _observations(setup: Setup, space: SimulationResult, ground: GroundResult,
         Quantity.GIMBAL_HEIGHT: (fine.gimbal_xyz[:, :, 2], fine.t),
         Quantity.WIRE_INCLINATION: (ground.wire_inclination, ground.t),
         Quantity.WIRE_TENSION: (ground.wire_tension, ground.t),
+        Quantity.GROUND_JOINT_ERROR: (ground.q[:, arm_q] - space.q[:, arm_q], ground.t),
+        Quantity.GROUND_EE_ERROR: (ee_distance, ground.t[::EE_EVERY]),
     }
 
 
-def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule) -> list[LimitReport]:
-    observed = _observations(setup, space, ground, fine)
+def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
+            ee_distance: np.ndarray) -> list[LimitReport]:
+    observed = _observations(setup, space, ground, fine, ee_distance)
     reports = []
     for entry in limits_for(Stage.VERIFY):
         values, times = observed[entry.quantity]
@@ -122,33 +163,49 @@ def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: R
     return reports
 
 
+def _joint_error(robot_arm_q: np.ndarray, a: SimulationResult, b: SimulationResult) -> float:
+    """Largest arm-joint difference of two runs, rad, on their common recorded samples."""
+    every = max(1, int(round((b.t[1] - b.t[0]) / (a.t[1] - a.t[0]))))
+    return float(np.abs(a.q[::every, robot_arm_q] - b.q[:, robot_arm_q]).max())
+
+
 def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
            suspension: str = "measured") -> Verification:
     """Replay ``plan`` in space and on the rig; ``fine`` is its rig schedule on the 1 ms grid."""
     if suspension not in ("measured", "schedule"):
         raise ValueError(f"suspension = {suspension!r}: allowed 'measured', 'schedule'")
-    robot = setup.robot
+    robot, rig = setup.robot, setup.rig
     t = fine_times(plan)
     planned = sample_plan(plan, robot, t)
-    tau = _torque_input(setup, plan, planned, tracking)
+    tau_plan = planned_torques(setup, plan, planned)
     q0, v0 = planned.q[0], planned.v[0]
     span = (0.0, float(t[-1]))
     step = float(t[1] - t[0])
-    space = simulate_space(robot, tau, span, q0, v0, dt=step)
-    per_sample = int(round(setup.rig.sample_period_s / step))
-    ground = simulate_ground(robot, setup.rig, setup.arms, tau, span, q0, v0, dt=step,
-                             tensions_N=setup.nominal_tensions_N,
-                             schedule=(fine.every(per_sample).suspension_references()
-                                       if suspension == "schedule" else None))
+    space = simulate_space(robot, _controlled(setup, planned, tau_plan, tracking), span, q0, v0, dt=step)
+    per_sample = int(round(rig.sample_period_s / step))
+    schedule = fine.every(per_sample).suspension_references() if suspension == "schedule" else None
+
+    def on_rig(tau: TorqueInput, record_every: int = 1) -> GroundResult:
+        return simulate_ground(robot, rig, setup.arms, tau, span, q0, v0, dt=step,
+                               tensions_N=setup.nominal_tensions_N, schedule=schedule, record_every=record_every)
+
+    uncompensated = on_rig(tau_plan, record_every=EE_EVERY)
+    feedforward = rig_feedforward(setup, t, tau_plan.tau, q0, v0)
+    rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
+    ground = feedforward.ground if not tracking and schedule is None else \
+        on_rig(_controlled(setup, planned, rig_series, tracking))
     arm_q = robot.arm_q_indices
-    limits = tuple(_limits(setup, space, ground, fine))
-    ee_space, ee_ground = _ee_positions(setup, space.q[::10]), _ee_positions(setup, ground.q[::10])
-    drift = float(attitude_angle(space.base_pose)[-1]) if robot.floating else 0.0
+    ee_space, ee_ground = _ee_positions(setup, space.q[::EE_EVERY]), _ee_positions(setup, ground.q[::EE_EVERY])
+    ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
+    limits = tuple(_limits(setup, space, ground, fine, ee_distance))
+    drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
     fidelity = {
         "max_joint_error_plan_vs_space_rad": float(np.abs(space.q[:, arm_q] - planned.q[:, arm_q]).max()),
         "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:, arm_q] - ground.q[:, arm_q]).max()),
-        "max_ee_error_space_vs_ground_m": float(np.linalg.norm(ee_space - ee_ground, axis=-1).max()),
+        "max_ee_error_space_vs_ground_m": float(ee_distance.max()),
+        "max_joint_error_space_vs_ground_uncompensated_rad": _joint_error(arm_q, space, uncompensated),
+        "max_rig_feedforward_Nm": float(feedforward.extra_torque_Nm.max()),
         "base_attitude_drift_rad": drift,
         "planned_base_attitude_drift_rad": planned_drift,
     }
@@ -157,6 +214,5 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     problems += [f"rig event {e.kind} on {e.name} at {e.time_s:.3f} s" for e in ground.events]
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
     return Verification(status=Status.FAILED if problems else Status.OK, limits=limits, fidelity=fidelity, t=t,
-                        q_plan=planned.q[:, arm_q],
-                        q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q], space=space, ground=ground,
-                        message=message)
+                        q_plan=planned.q[:, arm_q], q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q],
+                        tau_rig=feedforward.tau_rig, space=space, ground=ground, message=message)
