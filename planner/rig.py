@@ -14,8 +14,9 @@ behind its gimbal would give.
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -57,9 +58,9 @@ class RigSchedule:
 
     def every(self, step: int) -> RigSchedule:
         """Every ``step``-th sample (e.g. 10 ms from a 1 ms grid)."""
-        fields = {name: value[::step] if isinstance(value, np.ndarray) else value
-                  for name, value in self.__dict__.items()}
-        return RigSchedule(**fields)
+        subsampled: dict[str, Any] = {name: value[::step] for name, value in self.__dict__.items()
+                                      if isinstance(value, np.ndarray)}
+        return replace(self, **subsampled)
 
     def suspension_references(self) -> SuspensionSchedule:
         """The suspension-joint references for :func:`dynamics.simulate.simulate_ground`."""

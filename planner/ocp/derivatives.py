@@ -69,7 +69,7 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
             hessian = hessian + ca.diagcat(block, ca.MX.zeros(2 * n, 2 * n))
         blocks_h.append(hessian)
         grads.append(gradient)
-        jac_blocks.append(ca.vertcat(*stages[k].jacobians))
+        jac_blocks.append(ca.vertcat(*_known(stages[k].jacobians)))
         vjp_parts.append(stages[k].vector_jacobian(lam, lam_f))
         effort_parts.append(stages[k].vector_jacobian(ca.MX(count, 1), ca.MX(1.0)))
         if k < N:
@@ -94,3 +94,11 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
         "nlp_grad": ca.Function("nlp_grad", [X, P, lam_f, lam_g], [objective, g, grad_lagrangian, grad_p],
                                 names_l, ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
     }
+
+
+def _known(jacobians: list[ca.MX | ca.DM | None]) -> list[ca.MX | ca.DM]:
+    """The Jacobian blocks of a stage; every block is known for a fixed duration."""
+    known = [jacobian for jacobian in jacobians if jacobian is not None]
+    if len(known) != len(jacobians):
+        raise ValueError("a stage has rows without a Jacobian block: no Gauss-Newton assembly for minimum time")
+    return known

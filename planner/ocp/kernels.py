@@ -72,8 +72,9 @@ class PointKernels:
         g, g_dot = rig_motion.g, rig_motion.g_dot
         horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
         inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
-        tension = setup.nominal_tensions_N + rig.tension_loop.ripple_gain_kg * rig_motion.g_ddot[2, :].T
-        expressions = {Quantity.ARM_TORQUE: tau, Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot,
+        tension = ca.SX(setup.nominal_tensions_N) + rig.tension_loop.ripple_gain_kg * rig_motion.g_ddot[2, :].T
+        expressions: dict[Quantity, ca.SX] = {
+                       Quantity.ARM_TORQUE: tau, Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot,
                        Quantity.SUSPENSION_EFFORT: rig_motion.force, Quantity.WIRE_TENSION: tension,
                        Quantity.SUSPENSION_POSITION: rig_motion.sigma, Quantity.SUSPENSION_SPEED: rig_motion.sigma_dot,
                        Quantity.GIMBAL_HEIGHT: g[2, :].T, Quantity.WIRE_INCLINATION: inclination.T}
@@ -124,6 +125,6 @@ class PointKernels:
     def mapped_jacobians(fun: ca.Function, count: int, *args: ca.MX) -> list[list[ca.MX]]:
         """Dense Jacobians of ``fun``'s first output w.r.t. each input at ``count`` points
         (the columns of ``args``): per input, the list of ``count`` blocks."""
-        blocks = fun.jacobian().map(count)(*args, ca.MX(fun.size1_out(0), count))
-        blocks = blocks if isinstance(blocks, (list, tuple)) else [blocks]
+        evaluated = fun.jacobian().map(count)(*args, ca.MX(fun.size1_out(0), count))
+        blocks = list(evaluated) if isinstance(evaluated, (list, tuple)) else [evaluated]
         return [ca.horzsplit(ca.densify(b), fun.size1_in(i)) for i, b in enumerate(blocks)]

@@ -65,6 +65,16 @@ class NamedConstraint:
 Transposed = Callable[[ca.MX, ca.MX], ca.MX]
 
 
+def _transposed_product(jacobian: ca.MX | ca.DM | None) -> Transposed:
+    """``(λ, λ_f) ↦ Jᵀλ`` of rows with the constant or symbolic Jacobian ``J`` (rows without
+    one, as in a minimum-time problem solved with L-BFGS, have no product)."""
+    def product(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+        if jacobian is None:
+            raise ValueError("rows without a Jacobian block have no transposed product")
+        return ca.mtimes(jacobian.T, lam)
+    return product
+
+
 @dataclass
 class StageRows:
     """The constraint rows of one stage: values, bounds, Jacobian blocks (w.r.t. the
@@ -84,7 +94,7 @@ class StageRows:
         self.lower.append(np.broadcast_to(np.asarray(lower, dtype=float), (rows,)))
         self.upper.append(np.broadcast_to(np.asarray(upper, dtype=float), (rows,)))
         self.jacobians.append(jacobian)
-        self.transposed.append(transposed or (lambda lam, lam_f, jac=jacobian: ca.mtimes(jac.T, lam)))
+        self.transposed.append(transposed or _transposed_product(jacobian))
 
     @property
     def count(self) -> int:
@@ -93,8 +103,11 @@ class StageRows:
     def vector_jacobian(self, lam: ca.MX, lam_f: ca.MX) -> ca.MX:
         """Σ Jᵀλ over the groups (``lam`` this stage's multipliers) plus ``lam_f`` times the
         objective's torque terms."""
-        total, offset = 0, 0
+        parts, offset = [], 0
         for value, product in zip(self.values, self.transposed):
-            total = total + product(lam[offset:offset + value.numel()], lam_f)
+            parts.append(product(lam[offset:offset + value.numel()], lam_f))
             offset += value.numel()
+        total = parts[0]
+        for part in parts[1:]:
+            total = total + part
         return total

@@ -59,7 +59,7 @@ class OCP:
         IPOPT otherwise and as the fallback."""
         s, t = self.settings, self.transcription
         nlp = t.nlp
-        common = {"print_time": False, "calc_lam_p": False}
+        common: dict[str, Any] = {"print_time": False, "calc_lam_p": False}
         ipopt: dict[str, Any] = {**common, "ipopt.print_level": 0, "ipopt.sb": "yes",
                                  "ipopt.max_iter": s.max_iterations, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4}
         d = t.derivatives
@@ -92,9 +92,9 @@ class OCP:
             return
         oracle = ca.external("nlp", str(library))
         L = self.layout
-        structure = {"structure_detection": "manual", "N": L.knots, "nx": [L.nx] * (L.knots + 1),
+        structure: dict[str, Any] = {"structure_detection": "manual", "N": L.knots, "nx": [L.nx] * (L.knots + 1),
                      "nu": [L.n] * L.knots + [0], "ng": t.stage_ng, **common}
-        options = {"print_level": 0, "tolerance": FATROP_TOLERANCE, "max_iter": s.max_iterations}
+        options: dict[str, Any] = {"print_level": 0, "tolerance": FATROP_TOLERANCE, "max_iter": s.max_iterations}
         self.fatrop = ca.nlpsol("ocp_fatrop", "fatrop", oracle, {**structure, "fatrop": options})
         self.fatrop_warm = ca.nlpsol("ocp_fatrop_warm", "fatrop", oracle,
                                      {**structure, "fatrop": {**options, **FATROP_WARM_START_OPTIONS}})
@@ -117,7 +117,8 @@ class OCP:
         solver_name = "ipopt"
         stats: dict[str, Any] = {}
         if self.fatrop is not None:
-            result, stats = self._run(self.fatrop_warm if warm else self.fatrop, args)
+            result, stats = self._run(self.fatrop_warm if warm and self.fatrop_warm is not None else self.fatrop,
+                                      args)
             iterations += int(stats.get("iter_count", 0))
             converged = result is not None and bool(stats.get("success", False))
             attempts.append("fatrop: converged" if converged

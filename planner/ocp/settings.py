@@ -7,6 +7,7 @@ they come from the limits table (:mod:`planner.limits`) and the scenario.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +15,7 @@ MIN_TIME_REGULARIZATION = 1e-3
 """Minimum time: weight of the effort, attitude and smoothness terms beside T (s),
 small enough that T decides, large enough to keep the optimum unique."""
 
-IPOPT_WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+IPOPT_WARM_START_OPTIONS: dict[str, Any] = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                             "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
                             "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_strategy": "monotone"}
 """IPOPT's warm-start mode for a re-solve from a previous primal-dual solution."""
@@ -22,7 +23,7 @@ IPOPT_WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init
 FATROP_TOLERANCE = 1e-6
 """fatrop's overall NLP error at convergence (as IPOPT's ``tol``)."""
 
-FATROP_WARM_START_OPTIONS = {"mu_init": 1e-7, "bound_push": 1e-9, "tolerance": 1e-5}
+FATROP_WARM_START_OPTIONS: dict[str, Any] = {"mu_init": 1e-7, "bound_push": 1e-9, "tolerance": 1e-5}
 """fatrop from a previous solution: it takes the primal point only, so the barrier
 starts small and the point is not pushed off its active bounds; a re-solve stops at
 an NLP error of 1e-5 (the end conditions are still checked to 1e-5 and every limit
@@ -31,9 +32,6 @@ targets: 5 iterations (7 at 1e-6), against 13 cold."""
 
 SOLVERS = ("auto", "fatrop", "ipopt")
 HESSIANS = ("auto", "gauss-newton", "limited-memory")
-
-DURATION_BOUNDS_S = (0.2, 120.0)
-"""Range of the free final time T of a minimum-time problem, s."""
 
 
 @dataclass(frozen=True)

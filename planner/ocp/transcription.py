@@ -28,8 +28,9 @@ from planner.limits import Limit, Quantity, Stage, limits_for, torque_bound
 from planner.ocp.derivatives import gauss_newton
 from planner.ocp.kernels import PointKernels
 from planner.ocp.layout import Layout, NamedConstraint, StageRows
-from planner.ocp.settings import DURATION_BOUNDS_S, MIN_TIME_REGULARIZATION, Goal, OCPSettings
+from planner.ocp.settings import MIN_TIME_REGULARIZATION, Goal, OCPSettings
 from planner.plan import LimitReport, worst_of
+from planner.problem import MAX_DURATION_S, least_duration_s
 from planner.setup import Setup
 
 
@@ -82,14 +83,15 @@ class ConstantAccelerationCollocation:
         return np.concatenate(lows) if lows else np.zeros(0), np.concatenate(highs) if highs else np.zeros(0)
 
     def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Arm joint ranges and speeds on every knot (the decision-variable limits); T for minimum time."""
+        """Arm joint ranges and speeds on every knot (the decision-variable limits); for minimum time,
+        T from one rig period per interval to the longest scenario duration."""
         L, arm_q = self.layout, self.robot.arm_q_indices
         lower, upper = np.full(L.nw, -np.inf), np.full(L.nw, np.inf)
         for quantity, columns in ((Quantity.ARM_POSITION, arm_q), (Quantity.ARM_SPEED, np.arange(L.nq, L.nq + L.n))):
             if quantity in self._bounds:
                 lower[columns], upper[columns] = self._bounds[quantity]
-        low_t, high_t = ([np.array([DURATION_BOUNDS_S[0]])], [np.array([DURATION_BOUNDS_S[1]])]) if L.free_time \
-            else ([], [])
+        shortest = least_duration_s(L.knots, self.setup.rig.sample_period_s)
+        low_t, high_t = ([np.array([shortest])], [np.array([MAX_DURATION_S])]) if L.free_time else ([], [])
         return (np.concatenate([np.tile(lower, L.knots), lower[:L.nx]] + low_t),
                 np.concatenate([np.tile(upper, L.knots), upper[:L.nx]] + high_t))
 
@@ -102,7 +104,7 @@ class ConstantAccelerationCollocation:
         X = ca.MX.sym("x", L.size)
         W = ca.reshape(X[:N * nw], nw, N)
         last = X[N * nw:N * nw + nx]
-        T = X[-1] if L.free_time else ca.MX(s.duration_s)
+        T = X[-1] if s.duration_s is None else ca.MX(s.duration_s)
         h = T / N
         Q = ca.horzcat(W[:nq, :], last[:nq])
         V = ca.horzcat(W[nq:nq + n, :], last[nq:nq + n])
