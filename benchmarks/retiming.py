@@ -7,9 +7,10 @@ the same process:
 - bare: stock TOPP-RA, ``toppra.constraint.JointTorqueConstraint`` calling the
   zero-momentum inverse dynamics per gridpoint plus joint speeds, collocation,
   ``ParametrizeConstAccel`` (``planner.retime.bare_toppra``, TOPP-RA part only);
-- ours: ``planner.retime.retime`` with every constraint (torques, speeds, suspension-arm
-  speeds, accelerations and forces, wire inclination and tension ripple) and the
-  certification on the 1 ms grid included (all rounds).
+- ours: ``planner.retime.retime`` with every timed limit of the limits table
+  (``planner.limits.LIMITS`` at ``Stage.RETIME``: torques, speeds, suspension-arm speeds,
+  accelerations and forces, wire inclination and tension ripple) and the certification on
+  the 1 ms grid included (all rounds).
 
 The compiled path kernel is built once beforehand (C code cached on disk) and its build
 time reported apart, as the bare side's Pinocchio model is.  Times are the median of

@@ -1,5 +1,6 @@
 """TOPP-RA retiming: certified on the 1 ms grid, verified by simulation, no slower than the
-fixed-duration plan, close to the minimum-time OCP, and bad waypoints rejected by index."""
+fixed-duration plan, close to the minimum-time OCP, bad waypoints rejected by index, every
+limit read from the limits table, and no feasible timing an infeasible run."""
 
 from __future__ import annotations
 
@@ -9,23 +10,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import planner.limits
 from planner.cli import main
 from planner.errors import InputError
+from planner.limits import Limit, Quantity, Stage, speed_bound, torque_bound
 from planner.pipeline import build_ocp, make_setup
 from planner.plan import PlanStatus, worst_of
 from planner.problem import load_scenario
 from planner.retime import (
     JointPath,
     PathKernel,
+    PathModel,
     RetimeSettings,
     bare_toppra,
+    canonical,
     certify,
+    check_path,
+    load_source,
     path_limits,
     retime,
     round_duration,
     run_retime,
+    sample_arm,
 )
+from planner.retime.quantities import ALONG_PATH, TIMED, SpeedQuantity
 from planner.rig import plan_rig_schedule
+from planner.setup import fine_times
 from planner.trajectory import sample_plan
 from planner.verify import verify
 
@@ -35,6 +45,8 @@ TOLERANCES = {
     "plan_vs_space_rad": 1e-4,            # momentum-consistent base: replay error of the arm joints
     "twin_torque_Nm": 1e-6,               # certificate against sample_plan / plan_rig_schedule
     "twin_rate": 1e-5,
+    "twin_pose": 1e-12,                   # sample_arm against sample_plan on SE(3), m and quaternion
+    "cap": 1e-12,                         # canonical speed cap against (bound / |q'|)², relative
 }
 
 DUAL_ARM_WAYPOINTS = """
@@ -162,3 +174,97 @@ def test_a_planned_run_folder_retimes_through_the_cli(tmp_path: Path) -> None:
     after = json.loads((retimed / "report.json").read_text())
     assert after["status"] == "ok" and after["duration_s"] <= before["duration_s"]
     assert all(limit["ok"] for limit in after["limits"].values())
+
+
+def _arm_joints(setup) -> list[str]:
+    return list(setup.robot.arm_joint_names)
+
+
+def _add_limit(monkeypatch: pytest.MonkeyPatch, extra: Limit) -> None:
+    monkeypatch.setattr(planner.limits, "LIMITS", planner.limits.LIMITS + (extra,))
+
+
+def test_every_retime_limit_has_a_retimer_form_of_its_order() -> None:
+    for entry in planner.limits.limits_for(Stage.RETIME):
+        quantity = entry.quantity
+        if quantity.order == 0:
+            assert quantity in ALONG_PATH, entry.name
+        else:
+            assert quantity in TIMED, entry.name
+            assert isinstance(TIMED[quantity], SpeedQuantity) == (quantity.order == 1), entry.name
+    for quantity in (*ALONG_PATH, *TIMED):
+        assert (quantity in ALONG_PATH) == (quantity.order == 0) != (quantity in TIMED), quantity
+
+
+def test_a_limit_added_to_the_table_is_imposed_certified_and_binds(two_link, monkeypatch) -> None:
+    """A second, halved joint-speed limit: a TOPP-RA cap (bound / |q'|)², a certificate entry,
+    and a slower timing that keeps every joint below half its speed bound."""
+    setup, fixed, _, kernel = two_link
+    path = JointPath.from_plan(fixed, setup.robot)
+    settings = RetimeSettings(gridpoints=60)
+    before = retime(setup, path, settings, kernel)
+    grid = np.linspace(0.0, path.length, settings.gridpoints)
+    coefficients = PathModel(setup, path, kernel).coefficients(grid)
+    x_max_before = canonical(setup, path_limits(setup, settings), coefficients).x_max
+    half = 0.5 * speed_bound(setup)
+    _add_limit(monkeypatch, Limit("joint_speed_half", "rad/s", Quantity.ARM_SPEED, _arm_joints,
+                                  lambda s: (-0.5 * speed_bound(s), 0.5 * speed_bound(s)),
+                                  stages=frozenset({Stage.RETIME})))
+    limits = path_limits(setup, settings)
+    assert "joint_speed_half" in limits.families
+    cap = np.min((half / np.maximum(np.abs(coefficients.d1), 1e-12)) ** 2, axis=1)
+    x_max = canonical(setup, limits, coefficients).x_max
+    assert np.all(x_max <= cap * (1.0 + TOLERANCES["cap"]))
+    assert np.all(x_max < x_max_before)
+    after = retime(setup, path, settings, kernel)
+    reports = {limit.name: limit for limit in after.certificate.limits}
+    assert after.plan.feasible and reports["joint_speed_half"].ok
+    assert after.certificate.ratios["joint_speed_half"].max() <= TOLERANCES["ratio"]
+    t = fine_times(after.plan)
+    assert (np.abs(sample_arm(after.plan, setup.robot, t)[1]).max(axis=0) / half).max() == pytest.approx(1.0, abs=0.02)
+    assert after.plan.duration_s > 1.5 * before.plan.duration_s
+
+
+def test_an_order_0_limit_added_to_the_table_is_checked_along_the_path(two_link, monkeypatch) -> None:
+    setup, fixed, _, kernel = two_link
+    model = PathModel(setup, JointPath.from_plan(fixed, setup.robot), kernel)
+    check_path(model)
+    s = np.linspace(0.0, model.path.length, 101)
+    zero = np.zeros((s.size, 2))
+    heights = kernel.evaluate(model.configurations(s), zero, zero)["g"][:, :, 2]
+    floor = 0.5 * (heights.min(axis=0) + heights.max(axis=0))
+    _add_limit(monkeypatch, Limit("gimbal_floor", "m", Quantity.GIMBAL_HEIGHT, lambda s: list(s.robot.gimbal_frames),
+                                  lambda s: (floor, np.full(floor.shape, np.inf)), stages=frozenset({Stage.RETIME})))
+    with pytest.raises(InputError, match=r"the path leaves gimbal_floor \[.*\] m at gimbal_.* rad of the path's"):
+        check_path(model)
+
+
+def test_no_feasible_timing_is_an_infeasible_run(tmp_path: Path, monkeypatch) -> None:
+    """A torque limit that excludes rest: exit 1, report.json infeasible naming it, no plan."""
+    _add_limit(monkeypatch, Limit("dd_torque_preload", "N·m", Quantity.ARM_TORQUE, _arm_joints,
+                                  lambda s: (0.1 * torque_bound(s), torque_bound(s)),
+                                  stages=frozenset({Stage.RETIME})))
+    source = tmp_path / "waypoints.toml"
+    source.write_text('description = "two-link"\nrobot = "two-link"\nwaypoints = [[-0.2, 0.5]]\n')
+    out = tmp_path / "out"
+    assert main(["retime", str(source), "--out", str(out), "--no-plots"]) == 1
+    report = json.loads((out / "report.json").read_text())
+    assert report["status"] == "infeasible"
+    assert "no timing meets the limits" in report["message"] and "dd_torque_preload" in report["message"]
+    assert report["limits"]["dd_torque_preload"]["ok"] is False
+    assert not (out / "plan.npz").exists()
+
+
+def test_sample_arm_is_sample_plan_on_a_free_floating_base(tmp_path: Path) -> None:
+    """The certification's vectorised sampler and the verification's agree on SE(3)."""
+    source = tmp_path / "waypoints.toml"
+    source.write_text(DUAL_ARM_WAYPOINTS)
+    setup, path, _ = load_source(source)
+    plan = retime(setup, path, RetimeSettings(gridpoints=60)).plan
+    robot = setup.robot
+    t = fine_times(plan)[::7]
+    q, v, a = sample_arm(plan, robot, t)
+    samples = sample_plan(plan, robot, t)
+    np.testing.assert_allclose(q, samples.q, atol=TOLERANCES["twin_pose"])
+    np.testing.assert_allclose(v, samples.v[:, robot.arm_v_indices], atol=TOLERANCES["twin_pose"])
+    np.testing.assert_allclose(a, samples.a[:, robot.arm_v_indices], atol=TOLERANCES["twin_pose"])
