@@ -1,24 +1,37 @@
-"""The ``spacebed`` command line: plan, verify, scenarios, study, export-urdf, summary.
+"""The ``spacebed`` command line: plan, verify, retime, scenarios, study, export-urdf, summary.
 
-Exit codes: 0 ok, 1 infeasible plan or failed check, 2 bad input.
+Exit codes: 0 ok, 1 infeasible plan or failed check, 2 bad input (named on stderr),
+3 internal error (a one-line summary on stderr, the traceback saved to a file whose
+path is printed), 130 interrupted (Ctrl-C), 141 output pipe closed.  Output locations
+are checked before any work starts (:mod:`planner.output`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
+import tempfile
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from dynamics.errors import SuspensionReachError
-from dynamics.params import RigParams, RobotParams, newton_to_kgf
-from dynamics.robot import dual_arm_urdf, space_robot
+from dynamics.errors import CompileError, FrameNotFoundError, SuspensionReachError
 from planner.errors import InputError
-from planner.plan import LimitReport, PlanStatus
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+if TYPE_CHECKING:
+    from planner.plan import LimitReport
+    from planner.problem import Scenario
+    from planner.setup import Setup
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 130, 141
+
+DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
 
 
 def _progress(step: int, total: int, text: str) -> None:
@@ -39,27 +52,52 @@ def _plots(run_dir: Path) -> list[Path]:
     return plot_run(run_dir)
 
 
+def _setup(scenario: Scenario, make_setup: Callable[[Scenario], Setup]) -> Setup:
+    """``make_setup(scenario)``; a frame or a suspension reach that the scenario asks for and
+    the models lack is bad input (exit 2)."""
+    try:
+        return make_setup(scenario)
+    except (FrameNotFoundError, SuspensionReachError) as error:
+        where = f" ({scenario.source})" if scenario.source else ""
+        raise InputError(f"scenario {scenario.name}{where}: {error}") from error
+
+
+def _given_path(name: str, value: str) -> Path:
+    """The path argument ``name``; an empty one is bad input (``Path("")`` would mean ".")."""
+    if not value.strip():
+        raise InputError(f"{name} {value!r}: an empty path; give a path")
+    return Path(value)
+
+
 def _plan(args: argparse.Namespace) -> int:
+    from planner.output import check_out_dir
     from planner.pipeline import build_ocp, make_setup
+    from planner.plan import PlanStatus
     from planner.problem import load_scenario
     from planner.rig import plan_rig_schedule
-    from planner.run import check_out_dir, load_plan, report_dict, write_run
+    from planner.run import check_plan_fits, load_plan, report_dict, write_run
     from planner.verify import verify
 
+    check_out_dir(args.out, args.force)
     out = Path(args.out)
-    check_out_dir(out, args.force)
     total = 5
     started = time.perf_counter()
+    warm_dir = None if args.warm_start is None else _given_path("--warm-start", args.warm_start)
+    warm = None if warm_dir is None else load_plan(warm_dir)[1]
     scenario = load_scenario(args.scenario, args.set)
-    setup = make_setup(scenario)
+    setup = _setup(scenario, make_setup)
+    if warm_dir is not None and warm is not None:
+        check_plan_fits(warm_dir, warm, setup.robot)
     _progress(1, total, f"scenario {scenario.name}: {scenario.description}")
     ocp = build_ocp(setup)
     _progress(2, total, f"OCP built in {ocp.build_time_s:.2f} s: {scenario.knots} knots, {ocp.n_variables} "
                         f"variables, {ocp.n_constraints} constraints")
-    warm = load_plan(Path(args.warm_start))[1] if args.warm_start else None
     if warm is not None and warm.decision.size != ocp.n_variables:
         raise InputError(f"--warm-start {args.warm_start}: its plan has {warm.decision.size} decision variables, "
                          f"this problem {ocp.n_variables}: same robot, knots and duration mode needed")
+    if warm is not None and warm.multipliers is not None and warm.multipliers[1].size != ocp.n_constraints:
+        raise InputError(f"--warm-start {args.warm_start}: its plan.npz has {warm.multipliers[1].size} constraint "
+                         f"multipliers (ocp_lam_g), this problem {ocp.n_constraints} constraints")
     plan = ocp.solve(warm_start=warm)
     _progress(3, total, f"{plan.solver.return_status}, {plan.solver.iterations} iterations, "
                         f"{plan.solver.solve_time_s:.2f} s; plan {plan.status.value}")
@@ -90,26 +128,33 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from planner.problem import load_scenario
+    from planner.problem import scenario_from_resolved
     from planner.rig import plan_rig_schedule
-    from planner.run import load_plan
+    from planner.run import check_plan_fits, load_plan
     from planner.setup import make_setup
     from planner.verify import verify
 
-    run_dir = Path(args.run_dir)
+    run_dir = _given_path("RUN_DIR", args.run_dir)
     report, plan = load_plan(run_dir)
-    resolved = report["scenario"]
-    scenario = load_scenario(resolved.get("source") or resolved["name"], resolved.get("overrides", []))
-    setup = make_setup(scenario)
-    verification = verify(setup, plan, plan_rig_schedule(setup, plan), tracking=args.tracking)
+    setup = _setup(scenario_from_resolved(report["scenario"], str(run_dir / "report.json")), make_setup)
+    check_plan_fits(run_dir, plan, setup.robot)
+    try:
+        schedule = plan_rig_schedule(setup, plan)
+    except SuspensionReachError as error:
+        print(f"failed: rig schedule: {error}")
+        return EXIT_FAILED
+    verification = verify(setup, plan, schedule, tracking=args.tracking)
     _table(verification.limits, verification.fidelity)
     print(("ok: " if verification.ok else "failed: ") + verification.message)
     return EXIT_OK if verification.ok else EXIT_FAILED
 
 
 def _retime(args: argparse.Namespace) -> int:
+    from planner.output import check_out_dir
     from planner.retime import run_retime
-    return run_retime(Path(args.source), Path(args.out), args.force, plots=not args.no_plots)
+    check_out_dir(args.out, args.force)   # the path as given ("" and "./." included), before any work
+    return run_retime(_given_path("SOURCE", args.source), Path(args.out), args.force,
+                      plots=None if args.no_plots else _plots)
 
 
 def _scenarios(_: argparse.Namespace) -> int:
@@ -120,9 +165,11 @@ def _scenarios(_: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
+    from planner.output import check_out_folder
     from studies import STUDIES, run_study
     if args.name not in STUDIES:
         raise InputError(f"study {args.name!r}: unknown; allowed: {', '.join(STUDIES)}")
+    check_out_folder(args.out)
     figures = run_study(args.name, Path(args.out))
     print(json.dumps(figures, indent=2))
     print(f"wrote {Path(args.out) / (args.name + '.json')} and its PNGs")
@@ -130,6 +177,8 @@ def _study(args: argparse.Namespace) -> int:
 
 
 def _summary(_: argparse.Namespace) -> int:
+    from dynamics.params import RigParams, RobotParams, newton_to_kgf
+    from dynamics.robot import space_robot
     robot_params, rig = RobotParams(), RigParams()
     arm = robot_params.arm
     model = space_robot(robot_params).model
@@ -152,18 +201,17 @@ def _summary(_: argparse.Namespace) -> int:
 
 
 def _export_urdf(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError(f"--out {out}: folder {out.parent} does not exist")
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(dual_arm_urdf(RobotParams()))
-    tmp.replace(out)
-    print(f"wrote {out}")
+    from dynamics.params import RobotParams
+    from dynamics.robot import dual_arm_urdf
+    from planner.output import check_out_file, write_file
+    check_out_file(args.out, args.force)
+    write_file(args.out, dual_arm_urdf(RobotParams()), args.force)
+    print(f"wrote {args.out}")
     return EXIT_OK
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spacebed", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="spacebed", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
 
     def command(name: str, help_text: str, handler: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
@@ -193,15 +241,67 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/studies", help="folder for the PNGs and NAME.json")
     p = command("export-urdf", "write the default dual-arm robot as URDF", _export_urdf)
     p.add_argument("--out", required=True, help="URDF file to write")
+    p.add_argument("--force", action="store_true", help="replace an existing file (never a folder)")
     command("summary", "print the default robot and rig", _summary)
     return parser
 
 
+def _crash_folder() -> Path:
+    configured = os.environ.get("SPACEBED_CACHE")
+    return (Path(configured) if configured else Path.home() / ".cache" / "spacebed") / "crash"
+
+
+def _save_traceback(error: BaseException, argv: Sequence[str]) -> str:
+    """Write the traceback of ``error`` to a new file under the crash folder (the temp folder
+    where that cannot be written); returns its path, or why it could not be saved."""
+    from planner.output import version
+    text = (f"spacebed {version()} on Python {sys.version.split()[0]}\nargv: {list(argv)}\n\n"
+            + "".join(traceback.format_exception(error)))
+    problems = []
+    for folder in (_crash_folder, lambda: Path(tempfile.gettempdir())):
+        try:
+            where = folder()
+            where.mkdir(parents=True, exist_ok=True)
+            handle, name = tempfile.mkstemp(prefix=time.strftime("crash-%Y%m%d-%H%M%S-"), suffix=".txt", dir=where)
+            with os.fdopen(handle, "w") as stream:
+                stream.write(text)
+            return name
+        except (OSError, RuntimeError) as problem:
+            problems.append(str(problem))
+    return "(not saved: " + "; ".join(problems) + ")"
+
+
+def _silence_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null so that the exit flush is quiet."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
-    args = _parser().parse_args(argv)
+    """Run the command line; returns the exit code (module docstring)."""
+    arguments = list(sys.argv[1:] if argv is None else argv)
     try:
-        return args.handler(args)
+        args = _parser().parse_args(arguments)
+    except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
+        return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
+    try:
+        return int(args.handler(args))
     except InputError as error:
         print(f"spacebed: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("spacebed: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    except CompileError as error:
+        print(f"spacebed: internal error: compiling the dynamics kernels failed: {error}"
+              + (f" (command: {error.command})" if error.command else "")
+              + f"; traceback in {_save_traceback(error, arguments)}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as error:
+        summary = str(error).strip().splitlines()[0][:300] if str(error).strip() else "(no message)"
+        print(f"spacebed: internal error: {type(error).__name__}: {summary}; traceback in "
+              f"{_save_traceback(error, arguments)}", file=sys.stderr)
+        return EXIT_INTERNAL
