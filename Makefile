@@ -1,5 +1,5 @@
 # make demo: set up .venv, install spacebed, plan the default scenario end to end.
-# make test: set up .venv, install spacebed with its test extra, run the whole suite.
+# make test: set up .venv, install spacebed with its test extra, type-check (mypy), run the whole suite.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -23,6 +23,7 @@ demo: venv
 	$(BIN)/spacebed plan dual-arm-reach --out $(OUT) --force
 
 test: venv
+	$(BIN)/python -m mypy dynamics planner studies benchmarks tests
 	$(BIN)/python -m pytest
 
 bench: venv

@@ -16,9 +16,11 @@ chunk).  The torques are given as a ``TorqueSeries`` sampled on the step grid (t
 every step start, as the callable gives): the compiled backend chunks only series input.
 ``kernel_build_s`` is the time to build (and compile, or load from the disk cache) the
 compiled kernels before the timed run; set ``SPACEBED_CACHE`` to an empty folder for a cold
-compile.  dt stays 1 ms: a larger step also coarsens the zero-order hold of the torque input
-(the tool-roll angle after 10 s moved from 2.3 to 11.6 rad at 5 ms), so it would not be the
-same simulation.
+compile.  ``kernel_build_other_rig_s`` (ground rows) is the same for a rig with other friction,
+pulley inertia, sensor bias, tension-loop and suspension-servo values (:data:`OTHER_RIG`): those
+are inputs of the kernels, so it builds and compiles nothing.  dt stays 1 ms: a larger step
+also coarsens the zero-order hold of the torque input (the tool-roll angle after 10 s moved
+from 2.3 to 11.6 rad at 5 ms), so it would not be the same simulation.
 
 Target (issue): >= 100x real time at a momentum drift <= 1e-8 (relative), judged on the
 compiled rows.
@@ -38,13 +40,14 @@ import pstats
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from benchmarks._common import machine, peak_rss_mib
 from dynamics.outcome import Status
-from dynamics.params import RigParams
+from dynamics.params import RigParams, TensionLoopParams
 from dynamics.robot import RobotModel, fixed_base_robot, space_robot
 from dynamics.simulate import TorqueSeries, ground_kernels, simulate_ground, simulate_space, space_kernels
 from dynamics.testbed import suspension_for
@@ -64,6 +67,11 @@ BASE_TWIST0 = np.array([0.02, -0.01, 0.01, 0.01, 0.02, -0.015])
 """Initial base twist of the space case (m/s, rad/s, local frame)."""
 ARM_RATE0_RAD_S = 0.05
 
+
+OTHER_RIG = RigParams(tension_loop=TensionLoopParams(natural_frequency_hz=6.5, damping_ratio=0.2,
+                                                     effective_mass_kg=0.3, pulley_friction_N=1.2,
+                                                     sensor_bias_N=0.2))
+"""A rig whose values differ from the default's, for ``kernel_build_other_rig_s``."""
 
 TorqueFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -113,6 +121,10 @@ def _ground_call(robot: RobotModel, duration: float, scale: float, backend: str 
                                    dt=DT_S, record_every=RECORD_EVERY, backend=backend)
 
 
+def _ground_kernels(robot: RobotModel, rig: RigParams) -> Any:
+    return ground_kernels(robot, rig, suspension_for(robot, rig), False, int(round(rig.sample_period_s / DT_S)))
+
+
 def _kernel_build_s(build: Callable[[], Any], backend: str) -> float | None:
     if backend != "compiled":
         return None
@@ -124,8 +136,7 @@ def _kernel_build_s(build: Callable[[], Any], backend: str) -> float | None:
 def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "compiled") -> dict[str, Any]:
     """One ground-rig run; halves the torque amplitudes while the suspension arms cannot follow."""
     rig = RigParams()
-    build_s = _kernel_build_s(lambda: ground_kernels(robot, rig, suspension_for(robot, rig), False,
-                                                     int(round(rig.sample_period_s / DT_S))), backend)
+    build_s, other_s = (_kernel_build_s(partial(_ground_kernels, robot, r), backend) for r in (rig, OTHER_RIG))
     scale = 1.0
     while True:
         try:
@@ -136,7 +147,8 @@ def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "
             break
         scale /= 2
     return {"case": f"{name} [{backend}]", "backend": backend, "kernel_build_s": build_s,
-            "status": result.status.value, "message": result.message, "torque_amplitude_scale": scale,
+            "kernel_build_other_rig_s": other_s, "status": result.status.value, "message": result.message,
+            "torque_amplitude_scale": scale,
             "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
@@ -216,6 +228,8 @@ def table(result: dict[str, Any]) -> str:
             status += f"; {r['speedup_vs_numeric']:.0f}x numeric"
         if r.get("kernel_build_s") is not None:
             status += f"; kernels {r['kernel_build_s']:.2f} s"
+        if r.get("kernel_build_other_rig_s") is not None:
+            status += f" (other rig values {r['kernel_build_other_rig_s']:.3f} s)"
         lines.append(f"{r['case']:<33} {r['sim_s']:>6.1f} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
                      f"{r['real_time_factor']:>7.2f}x {r['real_time_factor_cpu']:>7.2f}x "
                      f"{r['us_per_step']:>9.0f} "

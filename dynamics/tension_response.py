@@ -16,12 +16,14 @@ from dynamics.wires import tension_loop_rates
 
 def predicted_tension(loop: TensionLoopParams, nominal_N: np.ndarray, t: np.ndarray,
                       payout_rate_m_s: np.ndarray) -> np.ndarray:
-    """Tensions in N, shape (K, nw), of servos starting at rest at ``nominal_N`` (nw,) N, driven
-    by the pay-out rates ``payout_rate_m_s`` (K, nw) m/s at times ``t`` (K,) s."""
+    """Tensions in N, shape (K, nw), of servos starting at rest at the set-points ``nominal_N`` (nw,)
+    N, driven by the pay-out rates ``payout_rate_m_s`` (K, nw) m/s at times ``t`` (K,) s; a sensor
+    bias makes the true tension the set-point minus the bias."""
     rate = np.asarray(payout_rate_m_s, dtype=float)
     y, w = np.zeros(rate.shape[1]), np.zeros(rate.shape[1])
     tension = np.empty_like(rate)
-    tension[0] = nominal_N
+    held = np.asarray(nominal_N, dtype=float) - loop.sensor_bias_N
+    tension[0] = held
     middle = 0.5 * (rate[1:] + rate[:-1])
     for k, dt in enumerate(np.diff(t)):
         y1, w1 = tension_loop_rates(loop, y, w, rate[k])
@@ -30,5 +32,5 @@ def predicted_tension(loop: TensionLoopParams, nominal_N: np.ndarray, t: np.ndar
         y4, w4 = tension_loop_rates(loop, y + dt * y3, w + dt * w3, rate[k + 1])
         y = y + dt / 6 * (y1 + 2 * y2 + 2 * y3 + y4)
         w = w + dt / 6 * (w1 + 2 * w2 + 2 * w3 + w4)
-        tension[k + 1] = nominal_N + y
+        tension[k + 1] = held + y
     return tension

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import osqp
@@ -23,7 +23,7 @@ from scipy import sparse
 
 from dynamics.errors import AllocationError
 from dynamics.outcome import Outcome, Status
-from dynamics.params import TensionLoopParams, WireParams
+from dynamics.params import WireParams
 from dynamics.robot import RobotModel
 
 _E_Z = np.array([0.0, 0.0, 1.0])
@@ -226,7 +226,23 @@ class TensionAllocator:
                                  status=status, message=message, solver_status=solver_status)
 
 
-def tension_loop_rates(params: TensionLoopParams, y: Any, w: Any, payout_rate_m_s: Any,
+class TensionLoopGains(Protocol):
+    """What :func:`tension_loop_rates` reads of a tension servo: floats (TensionLoopParams), per-wire
+    arrays or CasADi expressions (:class:`dynamics.simulate.TensionLoops`)."""
+
+    @property
+    def natural_frequency_hz(self) -> Any: ...
+    @property
+    def damping_ratio(self) -> Any: ...
+    @property
+    def effective_mass_kg(self) -> Any: ...
+    @property
+    def residual_friction_N(self) -> Any: ...
+    @property
+    def friction_velocity_m_s(self) -> Any: ...
+
+
+def tension_loop_rates(params: TensionLoopGains, y: Any, w: Any, payout_rate_m_s: Any,
                        tanh: Callable[[Any], Any] = np.tanh) -> tuple[Any, Any]:
     """Time derivatives ``(ẏ, ẇ)`` of the tension-servo states, element-wise over wires.
 
@@ -244,7 +260,7 @@ def tension_loop_rates(params: TensionLoopParams, y: Any, w: Any, payout_rate_m_
     return y_dot, w_dot
 
 
-def tension_loop_derivative(params: TensionLoopParams, state: np.ndarray,
+def tension_loop_derivative(params: TensionLoopGains, state: np.ndarray,
                             payout_rate_m_s: np.ndarray) -> np.ndarray:
     """Time derivative of the tension-servo states ``(y, w)`` of :func:`tension_loop_rates`,
     shape (nw, 2), for states (nw, 2) and pay-out rates (nw,) m/s."""

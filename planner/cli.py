@@ -70,13 +70,12 @@ def _given_path(name: str, value: str) -> Path:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    from planner.certification import certify
     from planner.output import check_out_dir
     from planner.pipeline import build_ocp, make_setup
     from planner.plan import PlanStatus
     from planner.problem import load_scenario
-    from planner.rig import plan_rig_schedule
     from planner.run import check_plan_fits, load_plan, report_dict, write_run
-    from planner.verify import verify
 
     check_out_dir(args.out, args.force)
     out = Path(args.out)
@@ -108,17 +107,25 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"infeasible: {plan.message}\nwrote {out / 'report.json'} (no plan.npz)")
         return EXIT_FAILED
     try:
-        schedule = plan_rig_schedule(setup, plan)
+        certified = certify(setup, ocp, plan, tracking=args.tracking)
     except SuspensionReachError as error:
         report = report_dict(setup, plan, PlanStatus.FAILED, plan.limits, None, f"rig schedule: {error}")
         write_run(out, args.force, report)
         print(f"failed: rig schedule: {error}")
         return EXIT_FAILED
-    _progress(4, total, f"rig schedules: {len(setup.arms)} suspension arm(s), {len(schedule.wire_names)} wires")
-    verification = verify(setup, plan, schedule, tracking=args.tracking)
-    _progress(5, total, f"verification by simulation: {verification.message}")
+    plan, schedule, verification = certified.plan, certified.schedule, certified.verification
+    rounds = {"certification": list(certified.rounds)}
+    _progress(4, total, f"rig schedules: {len(setup.arms)} suspension arm(s), {len(schedule.wire_names)} wires; "
+                        f"rig motor schedule (feed-forward) {verification.fidelity['max_rig_feedforward_Nm']:.3g} N·m")
+    if not plan.feasible:
+        report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message) | rounds
+        write_run(out, args.force, report)
+        print(f"infeasible after {len(certified.rounds)} certification round(s): {plan.message}")
+        return EXIT_FAILED
+    certification = f" after {len(certified.rounds)} certification round(s)" if certified.rounds else ""
+    _progress(5, total, f"verification by simulation{certification}: {verification.message}")
     status = PlanStatus.OK if verification.ok else PlanStatus.FAILED
-    report = report_dict(setup, plan, status, verification.limits, verification, verification.message)
+    report = report_dict(setup, plan, status, verification.limits, verification, verification.message) | rounds
     write_run(out, args.force, report, setup, plan, schedule, verification,
               plots=None if args.no_plots else _plots)
     _table(verification.limits, verification.fidelity)

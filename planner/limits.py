@@ -31,8 +31,8 @@ import numpy as np
 
 from planner.setup import Setup
 
-__all__ = ["LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "limit", "limits_for", "speed_bound",
-           "torque_bound"]
+__all__ = ["LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "limit", "limits_for", "rig_torque_bound",
+           "speed_bound", "torque_bound"]
 
 
 class Quantity(enum.Enum):
@@ -50,6 +50,7 @@ class Quantity(enum.Enum):
     GIMBAL_HEIGHT = ("gimbal_z", 0)             # gimbal height in W, m, (nw,)
     WIRE_INCLINATION = ("inclination", 1)       # wire angle from the vertical, rad, (nw,)
     WIRE_TENSION = ("tension", 2)               # wire tension, N, (nw,)
+    RIG_TORQUE = ("tau_rig", 2)                 # DD torques the rig's motors apply (feed-forward), N·m, (n,)
     GROUND_JOINT_ERROR = ("ground_minus_space_q", 0)    # arm joints, ground run minus space run, rad, (n,)
     GROUND_EE_ERROR = ("ground_minus_space_ee", 0)      # end-effector distance, ground vs space, m, (n_ee,)
 
@@ -95,6 +96,10 @@ class Limit:
     bounds: Callable[[Setup], Bounds]
     planning: Callable[[Setup, np.ndarray, np.ndarray], Bounds] | None = None
     stages: frozenset[Stage] = field(default=ALL_STAGES)
+    tightens: Quantity | None = None
+    """For a verification-only limit: the OCP quantity whose bound a miss of it tightens (column by
+    column), e.g. the planned torque for the rig's motor torque; None: its own quantity if the OCP
+    imposes it, else nothing."""
 
     def bounds_of(self, setup: Setup) -> Bounds:
         """(lower, upper) of ``setup`` as float arrays of the column count."""
@@ -177,6 +182,14 @@ def _tension(setup: Setup) -> Bounds:
     return np.array(wires.usable_min_N), np.array(wires.usable_max_N)
 
 
+def rig_torque_bound(setup: Setup) -> np.ndarray:
+    """The DD torque each arm joint may apply on the rig, N·m, (n,): its effort limit times
+    ``limits.torque_scale``; the plan keeps ``limits.gravity_margin_Nm`` of it back for what the
+    rig adds (the motor schedule's compensation of the rig's disturbance)."""
+    robot = setup.robot
+    return robot.model.effortLimit[robot.arm_v_indices] * setup.scenario.limits.torque_scale
+
+
 def _end_effectors(setup: Setup) -> list[str]:
     return list(setup.robot.ee_frames)
 
@@ -216,6 +229,8 @@ LIMITS: tuple[Limit, ...] = (
     Limit("gimbal_below_suspension", "m", Quantity.GIMBAL_HEIGHT, _wires, _gimbal_height),
     Limit("wire_inclination", "rad", Quantity.WIRE_INCLINATION, _wires, _inclination),
     Limit("wire_tension", "N", Quantity.WIRE_TENSION, _wires, _tension, _tension_planning),
+    Limit("dd_torque_rig", "N·m", Quantity.RIG_TORQUE, _arm_joints, _symmetric(rig_torque_bound),
+          stages=frozenset({Stage.VERIFY}), tightens=Quantity.ARM_TORQUE),
     Limit("ground_fidelity", "rad", Quantity.GROUND_JOINT_ERROR, _arm_joints, _joint_fidelity,
           stages=frozenset({Stage.VERIFY})),
     Limit("ground_fidelity_ee", "m", Quantity.GROUND_EE_ERROR, _end_effectors, _ee_fidelity,

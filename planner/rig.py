@@ -137,8 +137,21 @@ def write_rig_csv(schedule: RigSchedule, folder: Path, arms: tuple[SuspensionArm
     return written
 
 
-def _write(path: Path, header: list[str], rows: np.ndarray) -> Path:
+MOTOR_HOLD = "zero-order hold: each row's torques are applied from its t_s until the next row's"
+
+
+def write_motor_csv(t_s: np.ndarray, tau_Nm: np.ndarray, joint_names: tuple[str, ...], path: Path) -> Path:
+    """The rig's DD-motor schedule as CSV: a comment line stating the hold, then ``t_s`` and one
+    column per arm joint in N·m (``tau_Nm`` (K, n) at the step starts ``t_s`` (K,))."""
+    return _write(path, ["t_s"] + [f"{name}/tau_Nm" for name in joint_names], np.column_stack([t_s, tau_Nm]),
+                  comment=f"# DD motor torques on the rig, N·m, every {np.diff(t_s[:2])[0] * 1e3:g} ms; "
+                          f"{MOTOR_HOLD}")
+
+
+def _write(path: Path, header: list[str], rows: np.ndarray, comment: str = "") -> Path:
     with path.open("w", newline="") as handle:
+        if comment:
+            handle.write(comment + "\n")
         writer = csv.writer(handle)
         writer.writerow(header)
         writer.writerows([[f"{x:.9g}" for x in row] for row in rows])

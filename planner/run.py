@@ -22,10 +22,10 @@ from numpy.lib.npyio import NpzFile
 
 from dynamics.robot import RobotModel
 from planner.errors import InputError
-from planner.output import check_out_dir as check_out_dir  # re-exported: planner.retime checks --out with it
+from planner.limits import speed_bound, torque_bound
 from planner.output import describe, write_folder
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats
-from planner.rig import RigSchedule, write_rig_csv
+from planner.rig import RigSchedule, write_motor_csv, write_rig_csv
 from planner.setup import Setup
 from planner.trajectory import sample_plan
 from planner.verify import Verification, attitude_angle
@@ -56,14 +56,17 @@ def report_dict(setup: Setup, plan: Plan, status: PlanStatus, limits: tuple[Limi
         "limits": {limit.name: limit.to_dict() for limit in limits},
         "limits_at_knots": {limit.name: limit.to_dict() for limit in plan.limits},
         "fidelity": verification.fidelity if verification is not None else {},
+        "rig_uncertainty": {"joint_error_by_corner_rad": verification.corner_errors} if verification else {},
         "duration_s": plan.duration_s,
         "knots": int(plan.t_knots.size - 1),
     }
 
 
-def _plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule) -> dict[str, np.ndarray]:
+def _plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule, verification: Verification
+                 ) -> dict[str, np.ndarray]:
     samples = sample_plan(plan, setup.robot, schedule.t)
     return {
+        "t_fine": verification.t[:-1], "tau_rig": verification.tau_rig,
         "t": schedule.t, "q": samples.q, "v": samples.v, "tau": samples.tau,
         "joint_names": np.array(setup.robot.arm_joint_names),
         "gimbal_xyz": schedule.gimbal_xyz, "suspension_point_xyz": schedule.suspension_point_xyz,
@@ -79,16 +82,14 @@ def _plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule) -> dict[str, n
 
 
 def _verification_arrays(setup: Setup, verification: Verification) -> dict[str, np.ndarray]:
-    robot, rig, limits = setup.robot, setup.rig, setup.scenario.limits
-    arm_v = robot.arm_v_indices
+    rig, limits = setup.rig, setup.scenario.limits
     ground = verification.ground
     base = verification.space.base_pose
     attitude = np.zeros(verification.t.size) if base is None else attitude_angle(base)
     return {
         "t": verification.t, "q_plan": verification.q_plan, "q_space": verification.q_space,
         "q_ground": verification.q_ground,
-        "tau_limit": robot.model.effortLimit[arm_v] * limits.torque_scale - limits.gravity_margin_Nm,
-        "speed_limit": robot.model.velocityLimit[arm_v] * limits.speed_scale,
+        "tau_limit": torque_bound(setup), "speed_limit": speed_bound(setup),
         "wire_tension_ground": ground.wire_tension, "wire_inclination_ground": ground.wire_inclination,
         "tension_min_N": np.array(rig.wires.usable_min_N), "tension_max_N": np.array(rig.wires.usable_max_N),
         "inclination_limit_rad": np.array(limits.inclination_rad), "base_attitude_space_rad": attitude,
@@ -110,9 +111,12 @@ def write_run(out: Path, force: bool, report: dict[str, object], setup: Setup | 
     def fill(staging: Path) -> None:
         if report["status"] == PlanStatus.OK.value and setup and plan and schedule and verification:
             rig_schedule = schedule.every(SAMPLES_PER_RIG_PERIOD)
-            np.savez(staging / "plan.npz", allow_pickle=False, **_plan_arrays(setup, plan, rig_schedule))
+            np.savez(staging / "plan.npz", allow_pickle=False,
+                     **_plan_arrays(setup, plan, rig_schedule, verification))
             np.savez(staging / "verification.npz", allow_pickle=False, **_verification_arrays(setup, verification))
             write_rig_csv(rig_schedule, staging / "rig", setup.arms)
+            write_motor_csv(verification.t[:-1], verification.tau_rig, setup.robot.arm_joint_names,
+                            staging / "rig" / "dd_motors.csv")
             if plots is not None:
                 plots(staging)
         _write_json(staging / "report.json", report)

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from dynamics.outcome import Outcome, Status
+from dynamics.params import RigParams
 from dynamics.simulate import GroundResult, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from dynamics.simulate.inputs import TorqueCallable
 from planner.compensation import rig_feedforward
@@ -31,6 +32,7 @@ from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
 from planner.setup import FINE_STEP_S, Setup, fine_times
 from planner.trajectory import Samples, sample_plan
+from planner.uncertainty import rig_corners
 
 TorqueInput = TorqueSeries | TorqueCallable
 
@@ -43,7 +45,9 @@ class Verification(Outcome):
     """Outcome of the check: ``status`` (ok, or failed with the reasons in ``message``), the
     limits on the 1 ms grid, the fidelity figures (DESIGN.md §5 keys) and the series behind
     them: arm joints on the 1 ms grid ``t`` (K,), and ``tau_rig`` (K−1, n) N·m, the rig's motor
-    schedule, each value held over its 1 ms step."""
+    schedule, each value held over its 1 ms step; ``corner_errors``: the largest joint error (rad)
+    of its open-loop replay on each corner of the rig's declared uncertainty; ``misses``: per limit
+    and column, how far the 1 ms values went beyond its bounds (what certification tightens)."""
 
     status: Status
     limits: tuple[LimitReport, ...]
@@ -53,6 +57,8 @@ class Verification(Outcome):
     q_space: np.ndarray
     q_ground: np.ndarray
     tau_rig: np.ndarray
+    corner_errors: dict[str, float]
+    misses: Misses
     space: SimulationResult
     ground: GroundResult
     message: str
@@ -61,11 +67,16 @@ class Verification(Outcome):
         return [limit for limit in self.limits if not limit.ok]
 
 
+def mid_steps(plan: Plan, setup: Setup, planned: Samples) -> Samples:
+    """The plan at the middle of each step of the grid of ``planned`` (K−1 samples): what is held
+    over each step (its torques, N·m, and arm accelerations, rad/s²)."""
+    return sample_plan(plan, setup.robot, planned.t[:-1] + 0.5 * np.diff(planned.t))
+
+
 def planned_torques(setup: Setup, plan: Plan, planned: Samples) -> TorqueSeries:
     """The plan's torques on the grid of ``planned``: 0 g inverse dynamics at the middle of each
     step, held over the step (N·m, (K−1, n))."""
-    mids = planned.t[:-1] + 0.5 * np.diff(planned.t)
-    return TorqueSeries(planned.t[:-1], sample_plan(plan, setup.robot, mids).tau, "zoh")
+    return TorqueSeries(planned.t[:-1], mid_steps(plan, setup, planned).tau, "zoh")
 
 
 def _torque_input(setup: Setup, plan: Plan, planned: Samples, tracking: bool) -> TorqueInput:
@@ -97,17 +108,6 @@ def attitude_angle(base_pose: np.ndarray) -> np.ndarray:
     return np.array([start.angularDistance(pin.Quaternion(p[6], *p[3:6])) for p in base_pose])
 
 
-def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
-    robot = setup.robot
-    model, data = robot.model, robot.model.createData()
-    frames = [robot.frame_id(f) for f in robot.ee_frames]
-    out = np.empty((q.shape[0], len(frames), 3))
-    for k in range(q.shape[0]):
-        pin.framesForwardKinematics(model, data, q[k])
-        out[k] = [data.oMf[f].translation for f in frames]
-    return out
-
-
 EE_EVERY = 10
 """End-effector positions are compared every EE_EVERY 1 ms samples (10 ms)."""
 
@@ -129,14 +129,16 @@ EE_EVERY = 10
 
 def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
                   ee_distance: np.ndarray) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
-    """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what both
-    runs' motors apply, the joints of both runs, the rig schedule's suspension arms, the wires of
-    the ground run, and the ground run against the space run (``ee_distance`` (K/EE_EVERY, n_ee) m)."""
+    """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what each
+    run's motors apply (the plan's torques in space, the rig's motor schedule on the ground), the
+    joints of both runs, the rig schedule's suspension arms, the wires of the ground run, and the
+    ground run against the space run (``ee_distance`` (K/EE_EVERY, n_ee) m)."""
     robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
     both_t = np.concatenate([space.t, ground.t])
     return {
-        Quantity.ARM_TORQUE: (np.vstack([space.tau, ground.tau]), both_t),
+        Quantity.ARM_TORQUE: (space.tau, space.t),
+        Quantity.RIG_TORQUE: (ground.tau, ground.t),
         Quantity.ARM_SPEED: (np.vstack([space.v[:, arm_v], ground.v[:, arm_v]]), both_t),
         Quantity.ARM_POSITION: (np.vstack([space.q[:, arm_q], ground.q[:, arm_q]]), both_t),
         Quantity.SUSPENSION_POSITION: (np.vstack([fine.suspension_q, ground.suspension_q]),
@@ -152,21 +154,29 @@ def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, f
     }
 
 
+Misses = dict[str, tuple[np.ndarray, np.ndarray]]
+"""Per limit, how far each column went below its lower and above its upper bound (≥ 0), in its unit."""
+
+
 def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
-            ee_distance: np.ndarray) -> list[LimitReport]:
+            ee_distance: np.ndarray) -> tuple[list[LimitReport], Misses]:
     observed = _observations(setup, space, ground, fine, ee_distance)
-    reports = []
+    reports, misses = [], {}
     for entry in limits_for(Stage.VERIFY):
         values, times = observed[entry.quantity]
         lower, upper = entry.bounds_of(setup)
         reports.append(worst_of(entry.name, entry.unit, values, lower, upper, entry.labels(setup), times))
-    return reports
+        misses[entry.name] = (np.maximum((lower - values).max(axis=0), 0.0),
+                              np.maximum((values - upper).max(axis=0), 0.0))
+    return reports, misses
 
 
-def _joint_error(robot_arm_q: np.ndarray, a: SimulationResult, b: SimulationResult) -> float:
-    """Largest arm-joint difference of two runs, rad, on their common recorded samples."""
-    every = max(1, int(round((b.t[1] - b.t[0]) / (a.t[1] - a.t[0]))))
-    return float(np.abs(a.q[::every, robot_arm_q] - b.q[:, robot_arm_q]).max())
+def _joint_error(arm_q: np.ndarray, space: SimulationResult, ground: SimulationResult) -> float:
+    """Largest arm-joint difference in rad of a ground run (recorded every few steps, maybe
+    stopped early) from the space run (recorded every step), on their common samples."""
+    every = max(1, int(round((ground.t[1] - ground.t[0]) / (space.t[1] - space.t[0]))))
+    reference = space.q[::every][:ground.q.shape[0], arm_q]
+    return float(np.abs(reference - ground.q[:reference.shape[0], arm_q]).max())
 
 
 def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
@@ -177,7 +187,8 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     robot, rig = setup.robot, setup.rig
     t = fine_times(plan)
     planned = sample_plan(plan, robot, t)
-    tau_plan = planned_torques(setup, plan, planned)
+    middle = mid_steps(plan, setup, planned)
+    tau_plan = TorqueSeries(t[:-1], middle.tau, "zoh")
     q0, v0 = planned.q[0], planned.v[0]
     span = (0.0, float(t[-1]))
     step = float(t[1] - t[0])
@@ -185,19 +196,22 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     per_sample = int(round(rig.sample_period_s / step))
     schedule = fine.every(per_sample).suspension_references() if suspension == "schedule" else None
 
-    def on_rig(tau: TorqueInput, record_every: int = 1) -> GroundResult:
-        return simulate_ground(robot, rig, setup.arms, tau, span, q0, v0, dt=step,
+    def on_rig(tau: TorqueInput, record_every: int = 1, truth: RigParams = rig) -> GroundResult:
+        return simulate_ground(robot, truth, setup.arms, tau, span, q0, v0, dt=step,
                                tensions_N=setup.nominal_tensions_N, schedule=schedule, record_every=record_every)
 
+    arm_q = robot.arm_q_indices
     uncompensated = on_rig(tau_plan, record_every=EE_EVERY)
-    feedforward = rig_feedforward(setup, t, tau_plan.tau, q0, v0)
+    feedforward = rig_feedforward(setup, t, tau_plan.tau, middle.a[:, robot.arm_v_indices], q0, v0)
     rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
+    corners = {name: _joint_error(arm_q, space, on_rig(rig_series, EE_EVERY, truth))
+               for name, truth in rig_corners(rig, setup.scenario.rig_uncertainty)}
     ground = feedforward.ground if not tracking and schedule is None else \
         on_rig(_controlled(setup, planned, rig_series, tracking))
-    arm_q = robot.arm_q_indices
     ee_space, ee_ground = _ee_positions(setup, space.q[::EE_EVERY]), _ee_positions(setup, ground.q[::EE_EVERY])
     ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
-    limits = tuple(_limits(setup, space, ground, fine, ee_distance))
+    reports, misses = _limits(setup, space, ground, fine, ee_distance)
+    limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
     fidelity = {
@@ -205,6 +219,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:, arm_q] - ground.q[:, arm_q]).max()),
         "max_ee_error_space_vs_ground_m": float(ee_distance.max()),
         "max_joint_error_space_vs_ground_uncompensated_rad": _joint_error(arm_q, space, uncompensated),
+        "worst_case_joint_error_space_vs_ground_rad": max(corners.values(), default=0.0),
         "max_rig_feedforward_Nm": float(feedforward.extra_torque_Nm.max()),
         "base_attitude_drift_rad": drift,
         "planned_base_attitude_drift_rad": planned_drift,
@@ -215,4 +230,5 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
     return Verification(status=Status.FAILED if problems else Status.OK, limits=limits, fidelity=fidelity, t=t,
                         q_plan=planned.q[:, arm_q], q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q],
-                        tau_rig=feedforward.tau_rig, space=space, ground=ground, message=message)
+                        tau_rig=feedforward.tau_rig, corner_errors=corners, misses=misses, space=space,
+                        ground=ground, message=message)

@@ -1,7 +1,7 @@
 """Study scripts: one per paper figure or analysis, each writing PNGs and ``NAME.json``.
 
 ``STUDIES`` maps a study name to its function ``study(out_dir) -> figures``
-(headline figures, name → float, units in the names).  :func:`run_study` runs
+(headline figures, name → float, or name → {key: float} for a series; units in the names).  :func:`run_study` runs
 one by name and writes ``out_dir/NAME.json``; the ``spacebed study`` command and
 each script's ``--out`` option call it.
 """
@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from studies import dd_torque_budget, fig09, fig11, fig12, fig13_14, time_optimal
+from studies import dd_torque_budget, fidelity, fig09, fig11, fig12, fig13_14, time_optimal
 
-Study = Callable[[Path], dict[str, float]]
+Figures = Mapping[str, float | Mapping[str, float]]
+Study = Callable[[Path], Figures]
 
 STUDIES: dict[str, Study] = {
     "fig09": fig09.study,
@@ -25,10 +26,17 @@ STUDIES: dict[str, Study] = {
     "fig13_14": fig13_14.study,
     "dd_torque_budget": dd_torque_budget.study,
     "time_optimal": time_optimal.study,
+    "fidelity": fidelity.study,
 }
 
 
-def _write_json_atomically(path: Path, figures: dict[str, float]) -> None:
+def _as_floats(figures: Figures) -> dict[str, float | dict[str, float]]:
+    """Plain floats (JSON numbers) for NumPy scalars, one level of nesting deep."""
+    return {key: ({k: float(v) for k, v in value.items()} if isinstance(value, Mapping) else float(value))
+            for key, value in figures.items()}
+
+
+def _write_json_atomically(path: Path, figures: Figures) -> None:
     """Write ``figures`` to ``path`` through a temporary file in the same folder, then rename."""
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -41,7 +49,7 @@ def _write_json_atomically(path: Path, figures: dict[str, float]) -> None:
         raise
 
 
-def run_study(name: str, out_dir: Path) -> dict[str, float]:
+def run_study(name: str, out_dir: Path) -> dict[str, float | dict[str, float]]:
     """Run study ``name``, writing its PNGs and ``out_dir/NAME.json``; return its figures.
 
     Creates ``out_dir``.  Raises ValueError listing the valid names for an unknown name.
@@ -50,6 +58,6 @@ def run_study(name: str, out_dir: Path) -> dict[str, float]:
         raise ValueError(f"unknown study {name!r}; valid studies: {', '.join(sorted(STUDIES))}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = {key: float(value) for key, value in STUDIES[name](out_dir).items()}
+    figures = _as_floats(STUDIES[name](out_dir))
     _write_json_atomically(out_dir / f"{name}.json", figures)
     return figures

@@ -13,6 +13,7 @@ both joints; the studies report angles in the paper's convention.
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -122,5 +123,4 @@ def main(name: str, argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=f"spacebed study {name}: PNGs and {name}.json")
     parser.add_argument("--out", type=Path, required=True, help="output folder (created if missing)")
     args = parser.parse_args(argv)
-    for key, value in run_study(name, args.out).items():
-        print(f"{key} = {value:.6g}")
+    print(json.dumps(run_study(name, args.out), indent=2))

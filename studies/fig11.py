@@ -7,11 +7,16 @@ the measured arm.  Rotational joints φ_L1, φ_L2 in rad, prismatic joints d_sL1
 d_sL2 in m.  Paper: at most 5.5e-3 rad and 9.0e-3 m.
 
 The modelled rig (joint servos of 8 Hz bandwidth with velocity and acceleration
-feed-forward, references from the measured arm every 10 ms) follows far better
-than the paper's: its errors come out one to two orders of magnitude below the
-paper's.  The model has no encoder quantisation, backlash, beam flexibility or
-measurement noise, which likely dominate the real errors; the figures here are
-what the model gives, not tuned to the paper.
+feed-forward, references from the measured arm every 10 ms, advancing within the
+sample) follows far better than the paper's rig: 2.4e-6 rad and 1.8e-5 m, three
+orders of magnitude below the paper's 5.5e-3 rad and 9.0e-3 m.  What the model
+leaves is the reference's own error inside a sample (its acceleration is a backward
+difference, half a sample late, and jumps where the torque switches); a position
+held over the sample instead would make the errors 20 times larger (5.0e-5 rad,
+3.5e-4 m).  The model has no encoder quantisation, backlash, beam flexibility or
+measurement noise, which likely dominate the real errors, so the comparison with
+the paper bounds the model's servos, not the rig's: the figures are what the model
+gives, not tuned to the paper.
 """
 
 from __future__ import annotations

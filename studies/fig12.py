@@ -5,7 +5,9 @@ from the vertical (DESIGN.md §2).  Like the paper's front and side views it is
 split into its projections on two vertical planes: the arm's plane of motion
 x-z (``atan2(u_x, u_z)``) and the plane across it y-z (``atan2(u_y, u_z)``),
 ``u`` the unit vector of the wire in W.  The paper finds the inclination "very
-small"; the modelled rig keeps it below a milliradian.
+small"; the modelled rig keeps it at most 1.8e-5 rad, the suspension servos following
+their references, which advance within the 10 ms sample (a position held over the sample
+would tilt the wires 20 times more, 3.6e-4 rad).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ PLAN_KEYS = {"t", "q", "v", "tau", "joint_names", "gimbal_xyz", "suspension_poin
              "wire_inclination", "wire_names", "suspension_joint_names"}
 LIMITS = {"dd_torque", "joint_speed", "joint_position", "suspension_range", "suspension_speed",
           "suspension_acceleration", "suspension_force", "gimbal_below_suspension", "wire_inclination",
-          "wire_tension"}
+          "wire_tension", "dd_torque_rig", "ground_fidelity", "ground_fidelity_ee"}
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,11 @@ def test_every_builtin_plans_and_every_limit_holds_on_the_1ms_grid(runs, name):
     assert set(report["limits"]) == LIMITS
     for limit in report["limits"].values():
         assert limit["ok"] and limit["margin"] >= 0.0
-    assert report["fidelity"]["max_joint_error_plan_vs_space_rad"] < 1e-3
+    fidelity = report["fidelity"]
+    assert fidelity["max_joint_error_plan_vs_space_rad"] < 1e-3
+    assert fidelity["max_joint_error_space_vs_ground_rad"] <= report["scenario"]["limits"]["fidelity_rad"]
+    assert fidelity["max_joint_error_space_vs_ground_rad"] < 0.1 * fidelity[
+        "max_joint_error_space_vs_ground_uncompensated_rad"]
 
 
 @pytest.mark.parametrize("name", BUILTINS)

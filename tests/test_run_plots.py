@@ -64,7 +64,7 @@ def write_run(run_dir: Path, drop: tuple[str, str] | None = None) -> Path:
     for name, arrays in (("plan.npz", plan_arrays()), ("verification.npz", verification_arrays())):
         if drop is not None and drop[0] == name:
             del arrays[drop[1]]
-        np.savez(run_dir / name, **arrays)
+        np.savez(run_dir / name, allow_pickle=False, **arrays)
     return run_dir
 
 

@@ -1,6 +1,6 @@
 """Forward simulation: invariants in 0 g, the paper's central claim on the ideal rig, bad input."""
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -10,9 +10,11 @@ from dynamics.params import RigParams, TensionLoopParams
 from dynamics.robot import fixed_base_robot, single_arm, space_robot, two_link_arm
 from dynamics.simulate import (
     GroundResult,
+    RigValues,
     SimulationResult,
     SuspensionSchedule,
     TorqueSeries,
+    ground_kernels,
     simulate_ground,
     simulate_space,
 )
@@ -274,3 +276,96 @@ def test_a_simulation_that_blows_up_fails_and_says_when(backend):
     assert result.status is Status.FAILED and not result.ok
     assert result.message == "state became non-finite at t = 0.0110 s"
     assert result.t[-1] == pytest.approx(0.010) and np.all(np.isfinite(result.q))
+
+
+def _rig_values(robot, rig, n_arms):
+    """Rig values whose every wire and every suspension joint differ from the defaults and from each other."""
+    values = RigValues.of_rig(rig, len(robot.gimbal_frames), n_arms)
+    loops, servo = values.loops, values.servo
+    spread = np.linspace(0.7, 1.3, loops.natural_frequency_hz.size)
+    joints = np.linspace(0.8, 1.2, servo.kp.size)
+    return RigValues(replace(loops, natural_frequency_hz=loops.natural_frequency_hz * spread,
+                             damping_ratio=loops.damping_ratio * spread[::-1],
+                             effective_mass_kg=loops.effective_mass_kg * spread,
+                             residual_friction_N=loops.residual_friction_N * spread[::-1] * 3.0,
+                             friction_velocity_m_s=loops.friction_velocity_m_s * spread,
+                             sensor_bias_N=np.linspace(-0.3, 0.4, spread.size)),
+                     replace(servo, kp=servo.kp * joints, kd=servo.kd * joints[::-1], speed=servo.speed * joints,
+                             acceleration=servo.acceleration * joints[::-1], force=servo.force * joints,
+                             speed_time_s=servo.speed_time_s * joints))
+
+
+@pytest.mark.parametrize("make_robot", [fixed_base_robot, space_robot], ids=["fixed-base", "free-floating"])
+def test_compiled_ground_backend_equals_numeric_with_per_wire_and_per_joint_values(make_robot):
+    robot = make_robot()
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    values = _rig_values(robot, rig, len(arms))
+    grid = np.arange(0.0, 0.3 + 1e-9, 1e-3)
+    tau = TorqueSeries(grid, _cosine_torques(12, grid))
+    runs = [simulate_ground(robot, rig, arms, tau, (0.0, 0.3), _dual_arm_start(robot), np.zeros(robot.model.nv),
+                            backend=backend, rig_values=values) for backend in ("compiled", "numeric")]
+    _assert_backends_agree(*runs)
+    default = simulate_ground(robot, rig, arms, tau, (0.0, 0.3), _dual_arm_start(robot), np.zeros(robot.model.nv))
+    assert np.abs(runs[0].wire_tension - default.wire_tension).max() > 0.1   # the values reached the kernel
+
+
+def test_other_rig_values_reuse_the_compiled_kernels():
+    """Friction, pulley inertia, sensor bias, tension-loop frequency and damping, suspension-servo
+    gains and limits are kernel inputs: a rig with other values builds no new kernel."""
+    robot = fixed_base_robot()
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    other = RigParams(tension_loop=TensionLoopParams(natural_frequency_hz=6.0, damping_ratio=0.3,
+                                                     effective_mass_kg=0.5, pulley_friction_N=2.0,
+                                                     friction_compensation=0.8, friction_velocity_m_s=1e-2,
+                                                     sensor_bias_N=0.5),
+                      suspension_arm=replace(rig.suspension_arm, speed_limits=(1.0, 1.0, 1.0, 1.0),
+                                             acceleration_limits=(5.0, 5.0, 5.0, 5.0),
+                                             force_limits=(20.0, 50.0, 10.0, 40.0),
+                                             servo_bandwidth_hz=(4.0, 5.0, 6.0, 7.0), servo_damping_ratio=0.7))
+    for prescribed in (False, True):
+        assert (ground_kernels(robot, rig, arms, False, 10, prescribed)
+                is ground_kernels(robot, other, suspension_for(robot, other), False, 10, prescribed))
+
+
+def test_a_biased_tension_sensor_leaves_the_true_tension_below_the_set_point():
+    robot = two_link_arm()
+    loop = TensionLoopParams(sensor_bias_N=1.5)
+    rig = RigParams(tension_loop=loop)
+    nominal = np.array([40.0, 78.48])
+    result = simulate_ground(robot, rig, suspension_for(robot, rig), lambda t, q, v: np.zeros(2), (0.0, 0.01),
+                             robot.neutral(), np.zeros(2), tensions_N=nominal)
+    np.testing.assert_allclose(result.wire_tension[0], nominal - 1.5, rtol=0.0, atol=1e-12)
+
+
+def test_the_suspension_reference_advances_within_its_sample():
+    """A ramp schedule (constant rate, no acceleration) is followed exactly once the start
+    transient has decayed; a position held over each 10 ms sample would lag by ~rate x 5 ms."""
+    robot = two_link_arm()
+    rig = RigParams()
+    arms = suspension_for(robot, rig)
+    start = arms[0].inverse_kinematics(gimbal_positions(robot, robot.model.createData(), robot.neutral()))
+    rate = np.array([0.0, 0.0, 0.0, 0.1])
+    t = np.arange(0.0, 0.81, 0.01)
+    schedule = SuspensionSchedule(t=t, q=start + t[:, None] * rate, v=np.tile(rate, (t.size, 1)),
+                                  a=np.zeros((t.size, 4)))
+    for backend in ("compiled", "numeric"):
+        result = simulate_ground(robot, rig, arms, lambda t, q, v: np.zeros(2), (0.0, 0.8), robot.neutral(),
+                                 np.zeros(2), schedule=schedule, backend=backend)
+        np.testing.assert_allclose(result.suspension_ref, start + result.t[:, None] * rate, rtol=0.0, atol=1e-12)
+        assert np.abs(result.suspension_q[-1] - (start + 0.8 * rate)).max() < 1e-7
+
+
+def test_bad_rig_values_name_the_field():
+    robot = two_link_arm()
+    rig = RigParams()
+    values = RigValues.of_rig(rig, 2, 1)
+    bad = RigValues(replace(values.loops, natural_frequency_hz=np.array([7.8, 0.0])), values.servo)
+    with pytest.raises(ValueError, match=r"TensionLoops.natural_frequency_hz = \[7.8, 0.0\]: must be > 0"):
+        simulate_ground(robot, rig, suspension_for(robot, rig), lambda t, q, v: np.zeros(2), (0.0, 0.01),
+                        robot.neutral(), np.zeros(2), rig_values=bad)
+    short = RigValues(values.loops, replace(values.servo, kp=values.servo.kp[:3]))
+    with pytest.raises(ValueError, match=r"ServoLaw.kp has shape \(3,\): expected \(4,\), one per suspension joint"):
+        simulate_ground(robot, rig, suspension_for(robot, rig), lambda t, q, v: np.zeros(2), (0.0, 0.01),
+                        robot.neutral(), np.zeros(2), rig_values=short)

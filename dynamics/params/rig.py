@@ -77,6 +77,9 @@ class TensionLoopParams:
       cancels (0..1); assumed (paper Sec. III.B compensates friction).
     - friction_velocity_m_s: pay-out speed in m/s below which the friction is
       smoothed (tanh) for integration; assumed.
+    - sensor_bias_N: bias of the wire's tension sensor in N (measured minus true
+      tension); the servo holds the MEASURED tension at the set-point, so the wire's
+      true tension is the set-point minus the bias; assumed 0 (a calibrated sensor).
     """
 
     natural_frequency_hz: float = 7.8
@@ -85,6 +88,7 @@ class TensionLoopParams:
     pulley_friction_N: float = 1.0
     friction_compensation: float = 0.95
     friction_velocity_m_s: float = 5e-3
+    sensor_bias_N: float = 0.0
 
     def __post_init__(self) -> None:
         check_finite(self)
@@ -168,6 +172,12 @@ class SuspensionArmParams:
         for i in (1, 3):
             if self.lower[i] < 0.0:
                 fail(self, "lower", self.lower, f"prismatic entry {i} must be >= 0 m")
+
+    @property
+    def geometry_m(self) -> tuple[float, ...]:
+        """The geometry constants (C_s1, C_sL2, C_sL3, C_sL4, C_sL5, δ_L) in m, all that the
+        arm's inverse kinematics reads of these fields."""
+        return (self.c_s1_m, self.c_sl2_m, self.c_sl3_m, self.c_sl4_m, self.c_sl5_m, self.delta_l_m)
 
 
 @dataclass(frozen=True)

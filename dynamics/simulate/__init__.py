@@ -13,9 +13,11 @@ free-flyer base is integrated as an ODE in its position and quaternion
 step, so the scheme keeps its fourth order.  The step ``dt`` (default 1 ms)
 divides the rig's 10 ms sampling period: torque samples, suspension references
 and the rig's digital controllers change only at step boundaries, where RK4 needs
-no smoothness.  Local error is O(dt⁵); at 1 ms the momentum of a free-floating
-manoeuvre is conserved to about 1e-12 relative (tests/test_simulate.py); the
-error of the momentum grows as dt⁴ (about 1e-10 at 5 ms).
+no smoothness; inside its sample a suspension reference advances as a polynomial of
+the time since the sample, which each RK4 stage evaluates at its own time.  Local
+error is O(dt⁵); at 1 ms the momentum of a free-floating manoeuvre is conserved to
+about 1e-12 relative (tests/test_simulate.py); the error of the momentum grows as dt⁴
+(about 1e-10 at 5 ms).
 
 Backends (argument ``backend``):
 
@@ -32,24 +34,38 @@ Backends (argument ``backend``):
 - ``"numeric"``: a Python RK4 loop over Pinocchio (:mod:`.numeric`), the reference
   implementation.
 
+The rig's values per wire and per suspension joint (friction, pulley inertia, sensor
+bias, tension-loop frequency and damping, suspension-servo gains and limits) are
+:class:`RigValues`, inputs of both backends and of the compiled kernels, so another
+rig never recompiles.  A ground run records the rig's disturbance on the arm
+(:attr:`GroundResult.rig_force`); :func:`dynamics.disturbance.predict_rig_disturbance`
+runs the rig along a prescribed arm motion on the same loop.
+
 Modules: :mod:`.inputs` (torques, schedules, checks), :mod:`.results` (results,
 events, recorder), :mod:`.space`, :mod:`.ground` (the simulators),
-:mod:`.suspension_servo` (the suspension servo law), :mod:`.ops` (NumPy and CasADi
-operations of the shared formulas), :mod:`.ground_compiled` (the rig's compiled loop).
+:mod:`.rig_values` (the rig's run-time values), :mod:`.suspension_servo` (the
+suspension servo law), :mod:`.ops` (NumPy and CasADi operations of the shared
+formulas), :mod:`.ground_graph` (the rig's CasADi graphs), :mod:`.ground_compiled`
+(the rig's compiled loop).
 """
 
 from dynamics.simulate.ground import simulate_ground
 from dynamics.simulate.inputs import BACKENDS, SuspensionSchedule, TorqueSeries
 from dynamics.simulate.kernels import ground_kernels, space_kernels
 from dynamics.simulate.results import GroundResult, SimulationEvent, SimulationResult
+from dynamics.simulate.rig_values import RigValues, TensionLoops
 from dynamics.simulate.space import simulate_space
+from dynamics.simulate.suspension_servo import ServoLaw
 
 __all__ = [
     "BACKENDS",
     "GroundResult",
+    "RigValues",
+    "ServoLaw",
     "SimulationEvent",
     "SimulationResult",
     "SuspensionSchedule",
+    "TensionLoops",
     "TorqueSeries",
     "ground_kernels",
     "simulate_ground",

@@ -30,6 +30,8 @@ class KernelCall:
 
     def __init__(self, function: ca.Function):
         self.name = function.name()
+        self._names_in = function.name_in()
+        self._names_out = function.name_out()
         self.inputs = [np.zeros((function.size2_in(i), function.size1_in(i))) for i in range(function.n_in())]
         self.outputs = [np.zeros((function.size2_out(i), function.size1_out(i))) for i in range(function.n_out())]
         self._buffer, self._trigger = function.buffer()
@@ -38,6 +40,18 @@ class KernelCall:
             self._buffer.set_arg(i, array.data)  # type: ignore[call-arg]
         for i, array in enumerate(self.outputs):
             self._buffer.set_res(i, array.data)  # type: ignore[call-arg]
+
+    def input(self, name: str) -> np.ndarray:
+        """The buffer of the input ``name``."""
+        return self.inputs[self._names_in.index(name)]
+
+    def output(self, name: str) -> np.ndarray:
+        """The buffer of the output ``name`` (valid after :meth:`run`)."""
+        return self.outputs[self._names_out.index(name)]
+
+    def takes(self, name: str) -> bool:
+        """Whether the kernel has an input ``name``."""
+        return name in self._names_in
 
     def run(self) -> list[np.ndarray]:
         """Evaluate the kernel on :attr:`inputs`; returns :attr:`outputs`."""
@@ -58,12 +72,17 @@ def run_kernels(runner: KernelCall, grid: np.ndarray, x: np.ndarray, dt: float, 
     a one-step kernel (``series`` None: ``torque`` called every step with the state).
     ``on_sample(k, x, tau)`` runs at every ``sample_steps``-th step before stepping (sets
     the held inputs) and returns an error message to stop ("" to go on); ``extra(k, x)``
-    gives the additional recorded series of a recorded step.
+    gives the additional recorded series of a recorded step.  A kernel with a ``since``
+    input gets each step's start time after its rig sample (s).
     """
     n = grid.size - 1
-    x_in, tau_in, dt_in = runner.inputs[:3]
+    x_in, tau_in, dt_in = runner.input("x0"), runner.input("tau"), runner.input("dt")
     steps = tau_in.shape[0]
     dt_in[...] = dt
+    since_in = runner.input("since") if runner.takes("since") else None
+    if since_in is not None and steps % sample_steps == 0:   # chunks of whole samples: the same times
+        since_in[:, 0] = (np.arange(steps) % sample_steps) * dt
+        since_in = None
     q, v, every = layout.q, layout.v, recorder.every
     k = 0
     while True:
@@ -77,6 +96,8 @@ def run_kernels(runner: KernelCall, grid: np.ndarray, x: np.ndarray, dt: float, 
         else:
             tau_in[0] = tau_k
         x_in[0] = x
+        if since_in is not None:
+            since_in[:, 0] = ((k + np.arange(steps)) % sample_steps) * dt
         states = runner.run()[0]
         finite = np.isfinite(states).all(axis=1)
         for j in range(steps):

@@ -2,8 +2,9 @@
 
 The same function takes the NumPy step of the ``"numeric"`` backend and builds the
 CasADi graph of the ``"compiled"`` one, so both integrate with the same scheme.
-Inputs (torques, suspension references) are held over the step: they change only at
-step boundaries, where RK4 needs no smoothness.  A free-flyer base's quaternion
+Inputs (torques, suspension references) change only at step boundaries, where RK4
+needs no smoothness; within a step the right-hand side may depend on time (a reference
+that advances inside its sample), so each stage is evaluated at its own time.  A free-flyer base's quaternion
 (``x[3:7]``) is renormalised after the step; the scheme keeps its fourth order.
 """
 
@@ -15,14 +16,14 @@ from typing import Any
 from dynamics.simulate.ops import ArrayOps
 
 
-def rk4_step(rate: Callable[[Any], Any], x: Any, dt: Any, floating: bool, ops: ArrayOps) -> Any:
-    """The state after one RK4 step of ``ẋ = rate(x)`` from ``x`` (nx,) over ``dt`` s;
-    with ``floating`` the base quaternion ``x[3:7]`` renormalised.  NumPy arrays or
-    CasADi expressions, with the matching ``ops``."""
-    k1 = rate(x)
-    k2 = rate(x + dt / 2 * k1)
-    k3 = rate(x + dt / 2 * k2)
-    k4 = rate(x + dt * k3)
+def rk4_step(rate: Callable[[Any, Any], Any], t: Any, x: Any, dt: Any, floating: bool, ops: ArrayOps) -> Any:
+    """The state after one RK4 step of ``ẋ = rate(t, x)`` from ``x`` (nx,) at time ``t`` over
+    ``dt`` s; with ``floating`` the base quaternion ``x[3:7]`` renormalised.  NumPy arrays
+    or CasADi expressions, with the matching ``ops``."""
+    k1 = rate(t, x)
+    k2 = rate(t + dt / 2, x + dt / 2 * k1)
+    k3 = rate(t + dt / 2, x + dt / 2 * k2)
+    k4 = rate(t + dt, x + dt * k3)
     x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     if not floating:
         return x_next

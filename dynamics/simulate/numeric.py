@@ -1,10 +1,11 @@
 """The ``"numeric"`` backend's right-hand sides: Pinocchio (``aba``, ``crba``, frame Jacobians).
 
-- :class:`RobotDynamics`: the robot's accelerations in 0 g and on the rig, its
-  configuration rate, centroidal momentum and kinetic energy.
+- :class:`RobotDynamics`: the robot's accelerations in 0 g, on the rig and along a
+  prescribed arm motion, its configuration rate, centroidal momentum and kinetic energy.
 - :class:`SuspensionRig`: the suspension arms, their IK, suspension points and servos.
 - :class:`GroundRhs`: the ground rig's state derivative (robot, tension servos,
-  suspension arms), its wires and the references the rig measures.
+  suspension arms), its wires, the references the rig measures and the rig's
+  disturbance on the arm.
 
 Each is a per-simulation workspace (Pinocchio ``Data``) around immutable models.
 The compiled backend (:mod:`dynamics.simulate.kernels`) rebuilds the same formulas in
@@ -23,12 +24,14 @@ from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.simulate.layout import StateLayout
 from dynamics.simulate.ops import NUMPY
-from dynamics.simulate.suspension_servo import ServoLaw
+from dynamics.simulate.rig_values import TensionLoops
+from dynamics.simulate.suspension_servo import ServoLaw, reference_at
 from dynamics.suspension import SuspensionArm
 from dynamics.wires import WireGeometry, tension_loop_derivative, wire_geometry
 
 Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
-"""Suspension-joint reference ``(r, ṙ, r̈)``, each (4·ns,), held over a rig sample."""
+"""Suspension-joint reference ``(r, ṙ, r̈)``, each (4·ns,), as sampled; it advances inside
+the sample (:func:`dynamics.simulate.suspension_servo.reference_at`)."""
 
 IK_DIFFERENCE_STEP_S = 1e-6
 """Step (s) of the central difference of the suspension IK along the gimbal velocity, in
@@ -82,6 +85,18 @@ class RobotDynamics:
         rhs[:6] = -pin.nonLinearEffects(self.model0, self.data0, q, v)[:6]
         return np.linalg.solve(mass, rhs)
 
+    def prescribed_acceleration(self, q: np.ndarray, v: np.ndarray, a_arm: np.ndarray) -> np.ndarray:
+        """Acceleration (nv,) with the arm rows prescribed, ``a_arm`` (n_arm,) rad/s²; a free-flyer
+        base follows the 0 g base equations of that arm motion,
+        ``a_b = −M_bb⁻¹ (M_ba a_arm + h_b(q, v))`` (the rig's emulated base)."""
+        a = np.zeros(self.robot.model.nv)
+        a[self.arm_v] = a_arm
+        if self.robot.floating:
+            mass = pin.crba(self.model0, self.data0, q)[:6, :6]
+            base = pin.rnea(self.model0, self.data0, q, v, a)[:6]
+            a[:6] = -np.linalg.solve(np.triu(mass) + np.triu(mass, 1).T, base)
+        return a
+
     def momentum_and_energy(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, float]:
         """Centroidal momentum (6,) in W (linear N·s, angular N·m·s about the centre of
         mass) and kinetic energy in J."""
@@ -93,11 +108,11 @@ class RobotDynamics:
 class SuspensionRig:
     """Suspension arms, their servos and digital references; wire k hangs from arm k // 2."""
 
-    def __init__(self, arms: Sequence[SuspensionArm], rig: RigParams):
+    def __init__(self, arms: Sequence[SuspensionArm], rig: RigParams, servo: ServoLaw):
         self.arms = tuple(arms)
         self.rig = rig
         self.datas = [arm.model.createData() for arm in self.arms]
-        self.servo = ServoLaw.of_rig(rig, len(self.arms))
+        self.servo = servo
         self.lower = np.tile(rig.suspension_arm.lower, len(self.arms))
         self.upper = np.tile(rig.suspension_arm.upper, len(self.arms))
         self.names = tuple(n for arm in self.arms for n in arm.joint_names)
@@ -129,7 +144,7 @@ class SuspensionRig:
         return np.array(points), np.array(rates)
 
     def servo_acceleration(self, q_s: np.ndarray, v_s: np.ndarray, reference: Reference) -> np.ndarray:
-        """Servo joint accelerations (4·ns,) of :class:`ServoLaw` towards ``reference``."""
+        """Servo joint accelerations (4·ns,) of :class:`ServoLaw` towards ``reference`` (at this instant)."""
         inertia = np.concatenate([np.diag(pin.crba(arm.model, data, q_s[4 * i:4 * i + 4]))
                                   for i, (arm, data) in enumerate(zip(self.arms, self.datas))])
         return self.servo.acceleration_of(q_s, v_s, *reference, inertia, NUMPY)
@@ -150,11 +165,16 @@ class Wires:
 
 
 class GroundRhs:
-    """The ground rig's right-hand side on the Pinocchio models (state: :class:`StateLayout`)."""
+    """The ground rig's right-hand side on the Pinocchio models (state: :class:`StateLayout`).
+
+    ``nominal_N`` (nw,): the tension servos' set-points, N; ``loops``: their per-wire values;
+    ``prescribed``: the arm's accelerations are given (:meth:`rate`'s ``drive``) instead of its
+    torques, the base emulated around them."""
 
     def __init__(self, robot: RobotModel, rig: RigParams, susp: SuspensionRig, nominal_N: np.ndarray,
-                 ideal: bool):
+                 loops: TensionLoops, ideal: bool, prescribed: bool = False):
         self.robot, self.rig, self.susp, self.nominal, self.ideal = robot, rig, susp, nominal_N, ideal
+        self.loops, self.prescribed = loops, prescribed
         self.dyn = RobotDynamics(robot, rig.gravity_m_s2)
         self.layout = StateLayout(robot.model.nq, robot.model.nv, len(robot.gimbal_frames), 4 * len(susp.arms),
                                   ideal)
@@ -171,7 +191,8 @@ class GroundRhs:
 
     def wires(self, x: np.ndarray) -> Wires:
         """The wires at state ``x``: suspension points from the servoed arms (vertically
-        above the gimbals at H_s on the ideal rig), tensions nominal plus servo error."""
+        above the gimbals at H_s on the ideal rig), true tensions: the set-point less the sensor
+        bias plus the servo error (the set-point on the ideal rig)."""
         lay = self.layout
         v = x[lay.v]
         g_W, jac = self.gimbals(x[lay.q])
@@ -181,27 +202,30 @@ class GroundRhs:
             tension = self.nominal.copy()
         else:
             s_W, s_dot = self.susp.points_and_velocities(x[lay.q_s], x[lay.v_s])
-            tension = self.nominal + x[lay.servo].reshape(lay.nw, 2)[:, 0]
+            tension = self.nominal - self.loops.sensor_bias_N + x[lay.servo].reshape(lay.nw, 2)[:, 0]
         geometry = wire_geometry(g_W, s_W)
         payout = np.einsum("ki,ki->k", geometry.unit, s_dot - np.einsum("kiv,v->ki", jac, v))
         pull = np.maximum(tension, 0.0)
         force = np.einsum("kiv,ki->v", jac, pull[:, None] * geometry.unit)
         return Wires(g_W, s_W, geometry, payout, tension, force)
 
-    def rate(self, x: np.ndarray, tau_arm: np.ndarray, reference: Reference | None) -> np.ndarray:
-        """dx/dt under arm torques (N·m) held over the step and the held suspension reference."""
+    def rate(self, since_s: float, x: np.ndarray, drive: np.ndarray, reference: Reference | None) -> np.ndarray:
+        """dx/dt at ``since_s`` s after the last rig sample, under ``drive`` held over the step
+        (arm torques N·m, or arm accelerations rad/s² when prescribed) and the sampled suspension
+        reference."""
         lay = self.layout
         q, v = x[lay.q], x[lay.v]
         w = self.wires(x)
-        a = self.dyn.rig_acceleration(q, v, self.dyn.full_torque(tau_arm) + w.force)
+        a = (self.dyn.prescribed_acceleration(q, v, drive) if self.prescribed
+             else self.dyn.rig_acceleration(q, v, self.dyn.full_torque(drive) + w.force))
         parts = [self.dyn.configuration_rate(q, v), a]
         if not self.ideal:
             if reference is None:
                 raise ValueError("the rig's right-hand side needs a suspension reference (r, r_dot, r_ddot)")
             y = x[lay.servo].reshape(lay.nw, 2)
             q_s, v_s = x[lay.q_s], x[lay.v_s]
-            parts += [tension_loop_derivative(self.rig.tension_loop, y, w.payout).ravel(), v_s,
-                      self.susp.servo_acceleration(q_s, v_s, reference)]
+            parts += [tension_loop_derivative(self.loops, y, w.payout).ravel(),
+                      v_s, self.susp.servo_acceleration(q_s, v_s, reference_at(reference, since_s))]
         return np.concatenate(parts)
 
     def measured_reference(self, x: np.ndarray, previous_rate: np.ndarray | None) -> Reference:
@@ -219,11 +243,15 @@ class GroundRhs:
         return r, r_dot, r_ddot
 
     def row(self, x: np.ndarray, reference_q: np.ndarray | None) -> dict[str, np.ndarray]:
-        """The recorded rig series at ``x`` (:class:`dynamics.simulate.results.GroundResult`)."""
+        """The recorded rig series at ``x`` (:class:`dynamics.simulate.results.GroundResult`),
+        ``reference_q`` the suspension reference at this instant; the rig's disturbance on the
+        arm ``Σ J_kᵀ max(t_k, 0) u_k − g(q)`` (arm rows, N·m) among them."""
         w = self.wires(x)
         ideal_q = self.susp.ik_or_nan(w.g)
         q_s = ideal_q if self.ideal else x[self.layout.q_s]
+        gravity = pin.computeGeneralizedGravity(self.dyn.model_g, self.dyn.data_g, x[self.layout.q])
         return dict(suspension_q=q_s, suspension_ref=ideal_q if reference_q is None else reference_q,
                     following_error=q_s - ideal_q, wire_tension=w.tension, wire_length=w.geometry.length_m,
-                    wire_inclination=w.geometry.inclination_rad, suspension_xyz=w.s)
+                    wire_inclination=w.geometry.inclination_rad, suspension_xyz=w.s,
+                    rig_force=(w.force - gravity)[self.dyn.arm_v])
 

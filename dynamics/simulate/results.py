@@ -73,10 +73,13 @@ class SimulationResult(Outcome):
 class GroundResult(SimulationResult):
     """A ground-rig simulation: :class:`SimulationResult` and the rig's series.
 
-    ``suspension_q``, ``suspension_ref``, ``following_error`` (K, 4·ns) rad or m (the
-    actual joints minus the IK of the actual gimbals); ``wire_tension`` (K, nw) N,
-    ``wire_length`` (K, nw) m, ``wire_inclination`` (K, nw) rad, ``suspension_xyz``
-    (K, nw, 3) m in W; ``events``: rig events with their first times, in time order.
+    ``suspension_q``, ``suspension_ref`` (the reference at that instant),
+    ``following_error`` (K, 4·ns) rad or m (the actual joints minus the IK of the actual
+    gimbals); ``wire_tension`` (K, nw) N (true tension), ``wire_length`` (K, nw) m,
+    ``wire_inclination`` (K, nw) rad, ``suspension_xyz`` (K, nw, 3) m in W;
+    ``rig_force`` (K, n_arm_joints) N·m, the rig's disturbance on the arm joints,
+    ``d = Σ_k J_kᵀ max(t_k, 0) u_k − g(q)`` (arm rows; :mod:`dynamics.disturbance`);
+    ``events``: rig events with their first times, in time order.
     """
 
     suspension_q: np.ndarray
@@ -86,18 +89,20 @@ class GroundResult(SimulationResult):
     wire_length: np.ndarray
     wire_inclination: np.ndarray
     suspension_xyz: np.ndarray
+    rig_force: np.ndarray
     events: tuple[SimulationEvent, ...]
 
 
 RIG_SERIES = ("suspension_q", "suspension_ref", "following_error", "wire_tension", "wire_length",
-              "wire_inclination", "suspension_xyz")
+              "wire_inclination", "suspension_xyz", "rig_force")
 """The rig's recorded series, the keyword arguments of :meth:`Recorder.record` on the rig."""
 
 
 class Recorder:
-    """Rows of the recorded steps (every ``every``-th), with momentum and kinetic energy."""
+    """Rows of the recorded steps (every ``every``-th), with momentum and kinetic energy
+    (none where ``dyn`` is None)."""
 
-    def __init__(self, dyn: RobotDynamics, every: int):
+    def __init__(self, dyn: RobotDynamics | None, every: int):
         if every < 1:
             raise ValueError(f"record_every = {every!r}: must be >= 1")
         self.dyn, self.every = dyn, every
@@ -110,9 +115,11 @@ class Recorder:
         self.steps = k
         if k % self.every:
             return
-        momentum, energy = self.dyn.momentum_and_energy(q, v)
-        for name, value in dict(t=np.array(t), q=q, v=v, tau=tau, momentum=momentum,
-                                kinetic_energy=np.array(energy), **extra).items():
+        row = dict(t=np.array(t), q=q, v=v, tau=tau, **extra)
+        if self.dyn is not None:
+            momentum, energy = self.dyn.momentum_and_energy(q, v)
+            row.update(momentum=momentum, kinetic_energy=np.array(energy))
+        for name, value in row.items():
             self.rows.setdefault(name, []).append(np.array(value, dtype=float))
 
     def series(self, name: str) -> np.ndarray:
@@ -127,15 +134,23 @@ class Recorder:
 
     def ground_result(self, failure: str, robot: RobotModel, wires: WireParams, susp: SuspensionRig) -> GroundResult:
         """The ground result with the rig's series and events (wires named by their gimbal frames)."""
-        rig_series: dict[str, Any] = {name: self.series(name) for name in RIG_SERIES}
-        events = rig_events(self.series("t"), rig_series["wire_tension"], rig_series["suspension_q"], wires,
-                            robot.gimbal_frames, susp)
-        return GroundResult(**self._robot_series(failure, robot), **rig_series, events=events)
+        return GroundResult(**self._robot_series(failure, robot), **self.rig_series(robot, wires, susp))
+
+    def rig_series(self, robot: RobotModel, wires: WireParams, susp: SuspensionRig) -> dict[str, Any]:
+        """The rig's recorded series (:data:`RIG_SERIES`) and ``events``."""
+        series: dict[str, Any] = {name: self.series(name) for name in RIG_SERIES}
+        series["events"] = rig_events(self.series("t"), series["wire_tension"], series["suspension_q"], wires,
+                                      robot.gimbal_frames, susp)
+        return series
+
+    @staticmethod
+    def outcome(failure: str) -> dict[str, Any]:
+        """``status`` and ``message`` of a run that stopped for ``failure`` ("" if it reached the end)."""
+        return dict(status=Status.FAILED if failure else Status.OK, message=failure or REACHED_END)
 
     def _robot_series(self, failure: str, robot: RobotModel) -> dict[str, Any]:
         q = self.series("q")
-        return dict(status=Status.FAILED if failure else Status.OK, message=failure or REACHED_END,
-                    t=self.series("t"), q=q, v=self.series("v"), tau=self.series("tau"),
+        return dict(**self.outcome(failure), t=self.series("t"), q=q, v=self.series("v"), tau=self.series("tau"),
                     base_pose=q[:, :7] if robot.floating else None, momentum=self.series("momentum"),
                     kinetic_energy=self.series("kinetic_energy"), n_steps=self.steps)
 

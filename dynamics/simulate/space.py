@@ -48,7 +48,7 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
         runner = KernelCall(found.chunk if series is not None else found.step)
         return recorder.result(run_kernels(runner, grid, x, dt, torque, series, layout, recorder), robot)
 
-    def rate(state: np.ndarray, tau_arm: np.ndarray) -> np.ndarray:
+    def rate(t: float, state: np.ndarray, tau_arm: np.ndarray) -> np.ndarray:
         q, v = state[layout.q], state[layout.v]
         return np.concatenate([dyn.configuration_rate(q, v), dyn.space_acceleration(q, v, tau_arm)])
 
@@ -58,7 +58,7 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
         recorder.record(k, t, x[layout.q], x[layout.v], held_tau)
         if k == grid.size - 1:
             break
-        x = rk4_step(partial(rate, tau_arm=held_tau), x, dt, robot.floating, NUMPY)
+        x = rk4_step(partial(rate, tau_arm=held_tau), t, x, dt, robot.floating, NUMPY)
         if not np.all(np.isfinite(x)):
             failure = non_finite_message(t + dt)
             break

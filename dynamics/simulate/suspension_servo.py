@@ -1,11 +1,16 @@
 """The suspension-joint servo law of the rig, written once for NumPy and CasADi.
 
-Each suspension joint follows its reference ``(r, ṙ, r̈)`` (held over a rig sample)
-with a second-order position loop and feed-forward,
-``a = r̈ + k_d (ṙ − v) + k_p (r − q)``, ``k_p = ω²``, ``k_d = 2ζω`` (ω = 2π × bandwidth),
-saturated by the joint's acceleration limit and by its actuator limit over its
-diagonal inertia, then by its speed limit (the acceleration that reaches the limit
-speed within a tenth of the sampling period).
+Each suspension joint follows its reference with a second-order position loop and
+feed-forward, ``a = r̈ + k_d (ṙ − v) + k_p (r − q)``, ``k_p = ω²``, ``k_d = 2ζω``
+(ω = 2π × bandwidth), saturated by the joint's acceleration limit and by its actuator
+limit over its diagonal inertia, then by its speed limit (the acceleration that reaches
+the limit speed within a tenth of the sampling period).
+
+The rig's controller samples its reference ``(r_k, ṙ_k, r̈_k)`` every 10 ms and lets it
+advance inside the sample (:func:`reference_at`): ``r(τ) = r_k + ṙ_k τ + ½ r̈_k τ²``,
+``ṙ(τ) = ṙ_k + r̈_k τ``, ``r̈`` held, τ the time since the sample.  A position held over
+the sample while its rate is fed forward would pull each suspension point back to where
+its gimbal was at the last sample.
 """
 
 from __future__ import annotations
@@ -19,21 +24,29 @@ from dynamics.params import RigParams
 from dynamics.simulate.ops import ArrayOps
 
 
+def reference_at(reference: tuple[Any, Any, Any], since_s: Any) -> tuple[Any, Any, Any]:
+    """The sampled reference ``(r, ṙ, r̈)`` (4·ns each) advanced by ``since_s`` (s after its
+    sample): ``(r + ṙτ + ½r̈τ², ṙ + r̈τ, r̈)``; NumPy arrays or CasADi expressions."""
+    r, r_dot, r_ddot = reference
+    return r + since_s * (r_dot + 0.5 * since_s * r_ddot), r_dot + since_s * r_ddot, r_ddot
+
+
 @dataclass(frozen=True)
 class ServoLaw:
-    """Gains and limits of the ``4·ns`` suspension joints of ``ns`` arms, in joint order.
+    """Gains and limits of the ``4·ns`` suspension joints of ``ns`` arms, in joint order, each
+    (4·ns,): NumPy arrays, or CasADi expressions inside a compiled kernel's graph.
 
-    - kp (1/s²), kd (1/s): position and velocity gains, shape (4·ns,).
-    - speed, acceleration, force: joint limits (rad/s | m/s, rad/s² | m/s², N·m | N), (4·ns,).
+    - kp (1/s²), kd (1/s): position and velocity gains.
+    - speed, acceleration, force: joint limits (rad/s | m/s, rad/s² | m/s², N·m | N).
     - speed_time_s: time (s) in which the speed limit is enforced.
     """
 
-    kp: np.ndarray
-    kd: np.ndarray
-    speed: np.ndarray
-    acceleration: np.ndarray
-    force: np.ndarray
-    speed_time_s: float
+    kp: Any
+    kd: Any
+    speed: Any
+    acceleration: Any
+    force: Any
+    speed_time_s: Any
 
     @classmethod
     def of_rig(cls, rig: RigParams, n_arms: int) -> ServoLaw:
@@ -42,13 +55,13 @@ class ServoLaw:
         omega = 2.0 * np.pi * np.tile(p.servo_bandwidth_hz, n_arms)
         return cls(kp=omega**2, kd=2.0 * p.servo_damping_ratio * omega, speed=np.tile(p.speed_limits, n_arms),
                    acceleration=np.tile(p.acceleration_limits, n_arms), force=np.tile(p.force_limits, n_arms),
-                   speed_time_s=0.1 * rig.sample_period_s)
+                   speed_time_s=np.full(omega.size, 0.1 * rig.sample_period_s))
 
     def acceleration_of(self, q_s: Any, v_s: Any, r: Any, r_dot: Any, r_ddot: Any, inertia: Any,
                         ops: ArrayOps) -> Any:
         """Joint accelerations (4·ns,) commanded at joints ``q_s``, rates ``v_s`` towards the
-        reference ``r, r_dot, r_ddot``, with ``inertia`` (4·ns,) the diagonal of each arm's
-        mass matrix (kg | kg·m²); NumPy arrays or CasADi expressions with the matching ``ops``."""
+        reference ``r, r_dot, r_ddot`` (at this instant), with ``inertia`` (4·ns,) the diagonal of
+        each arm's mass matrix (kg | kg·m²); NumPy arrays or CasADi expressions with the matching ``ops``."""
         command = r_ddot + self.kd * (r_dot - v_s) + self.kp * (r - q_s)
         bound = ops.minimum(self.acceleration, self.force / inertia)
         command = ops.clip(command, -bound, bound)

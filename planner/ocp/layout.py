@@ -86,10 +86,13 @@ class StageRows:
     upper: list[np.ndarray] = field(default_factory=list)
     jacobians: list[ca.MX | ca.DM | None] = field(default_factory=list)
     transposed: list[Transposed] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
+    """Per group: "" (fixed bounds), or which kernel rows' limits bound it ("point", "interval")."""
 
     def add(self, value: ca.MX, lower: float | np.ndarray, upper: float | np.ndarray,
-            jacobian: ca.MX | ca.DM | None, transposed: Transposed | None = None) -> None:
+            jacobian: ca.MX | ca.DM | None, transposed: Transposed | None = None, kind: str = "") -> None:
         rows = value.numel()
+        self.kinds.append(kind)
         self.values.append(value)
         self.lower.append(np.broadcast_to(np.asarray(lower, dtype=float), (rows,)))
         self.upper.append(np.broadcast_to(np.asarray(upper, dtype=float), (rows,)))

@@ -46,13 +46,28 @@ class OCP:
         self.transcription = t = transcription
         self.setup, self.settings, self.robot, self.goal = t.setup, t.settings, t.robot, t.goal
         self.layout, self.x0, self.parameters = t.layout, t.x0, t.parameters
-        self.lbx, self.ubx, self.lbg, self.ubg = t.lbx, t.ubx, t.lbg, t.ubg
         self.n_variables, self.n_constraints = t.n_variables, t.n_constraints
         self.torque_bound = t.torque_bound
         # the shared Crocoddyl side-by-side (../shared/bench) reads these three
         self._constraints, self._report_fn, self._derivatives = t.constraints, t.report_fn, t.derivatives
         self._make_solvers()
         self.build_time_s = t.build_time_s + time.perf_counter() - started
+
+    @property
+    def lbx(self) -> np.ndarray:
+        return self.transcription.lbx
+
+    @property
+    def ubx(self) -> np.ndarray:
+        return self.transcription.ubx
+
+    @property
+    def lbg(self) -> np.ndarray:
+        return self.transcription.lbg
+
+    @property
+    def ubg(self) -> np.ndarray:
+        return self.transcription.ubg
 
     def _make_solvers(self) -> None:
         """fatrop (a compiled library of the NLP functions) where the problem allows it,

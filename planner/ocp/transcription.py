@@ -82,6 +82,33 @@ class ConstantAccelerationCollocation:
             highs.append(upper)
         return np.concatenate(lows) if lows else np.zeros(0), np.concatenate(highs) if highs else np.zeros(0)
 
+    def tighten(self, quantity: Quantity, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Impose ``lower ≤ quantity ≤ upper`` (per column) too, where tighter than now: the
+        certification's response to a limit missed between the knots.  No rebuild."""
+        old_lower, old_upper = self._bounds[quantity]
+        self._bounds[quantity] = (np.maximum(old_lower, lower), np.minimum(old_upper, upper))
+        self._assemble_bounds()
+
+    def planning_bounds(self, quantity: Quantity) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds the NLP imposes on ``quantity`` now (columns,)."""
+        lower, upper = self._bounds[quantity]
+        return lower.copy(), upper.copy()
+
+    def _assemble_bounds(self) -> None:
+        """lbg/ubg and lbx/ubx from the current bounds per quantity."""
+        interval = self._rows_bounds(self.kernels.interval)
+        knot = self._rows_bounds(self.kernels.knot)
+        by_kind = {"interval": interval, "point": (np.concatenate([interval[0], knot[0]]),
+                                                   np.concatenate([interval[1], knot[1]]))}
+        lows, highs = [], []
+        for rows in self._stages:
+            for lower, upper, kind in zip(rows.lower, rows.upper, rows.kinds):
+                lower, upper = by_kind.get(kind, (lower, upper))
+                lows.append(lower)
+                highs.append(upper)
+        self.lbg, self.ubg = np.concatenate(lows), np.concatenate(highs)
+        self.lbx, self.ubx = self._variable_bounds()
+
     def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Arm joint ranges and speeds on every knot (the decision-variable limits); for minimum time,
         T from one rig period per interval to the longest scenario duration."""
@@ -135,9 +162,6 @@ class ConstantAccelerationCollocation:
             step_jac = K.mapped_jacobians(K.step, N, starts, ca.repmat(h, 1, N))[0]
             point_jac_start = K.mapped_jacobians(K.point, N, starts)[0]
             point_jac_end = K.mapped_jacobians(K.point, N, ends)[0]
-        interval_lo, interval_hi = self._rows_bounds(K.interval)
-        knot_lo, knot_hi = self._rows_bounds(K.knot)
-        point_lo, point_hi = np.concatenate([interval_lo, knot_lo]), np.concatenate([interval_hi, knot_hi])
         arm_rows = _sparse(len(arm_q), nw, range(len(arm_q)), arm_q.tolist())
 
         c_effort = np.sqrt(s.weight_effort / 2) / self.torque_bound
@@ -151,14 +175,14 @@ class ConstantAccelerationCollocation:
                 rows.add(ca.vertcat(Q[:, 0] - start_q, V[:, 0], Prev[:, 0]), 0.0, 0.0, _sparse(nx, nw, range(nx),
                                                                                                range(nx)))
             self._add_point(rows, point_start[:, k], None if point_jac_start is None else point_jac_start[k],
-                            select_start, starts[:, k], point_lo, point_hi, effort_weight)
+                            select_start, starts[:, k], "point", effort_weight)
             if k >= 1:
                 self._add_point(rows, point_end[:n_int, k - 1],
                                 None if point_jac_end is None else point_jac_end[k - 1][:n_int, :],
-                                select_end, ends[:, k - 1], interval_lo, interval_hi, effort_weight)
+                                select_end, ends[:, k - 1], "interval", effort_weight)
         final = stages[N]
         self._add_point(final, point_end[:, N - 1], None if point_jac_end is None else point_jac_end[N - 1],
-                        ca.DM.eye(nx), ends[:, N - 1], point_lo, point_hi, effort_weight)
+                        ca.DM.eye(nx), ends[:, N - 1], "point", effort_weight)
         final.add(V[:, N], 0.0, 0.0, _sparse(n, nx, range(n), range(nq, nq + n)))
         offset = 0
         for knot, values in goal.waypoints:
@@ -171,8 +195,8 @@ class ConstantAccelerationCollocation:
         self.reach_curvature = self._add_reach(final, Q[:, N], targets[len(goal.joints):])
 
         g = ca.vertcat(*[value for rows in stages for value in rows.values])
-        self.lbg = np.concatenate([b for rows in stages for b in rows.lower])
-        self.ubg = np.concatenate([b for rows in stages for b in rows.upper])
+        self._stages = stages
+        self._assemble_bounds()
         self.stage_ng = [rows.count - (nx if k < N else 0) for k, rows in enumerate(stages)]
 
         c_smooth = np.sqrt(s.weight_smoothness)
@@ -185,7 +209,6 @@ class ConstantAccelerationCollocation:
 
         self.constraints = self._named_constraints(Q, V, point_start, point_end)
         self.report_fn = ca.Function("report", [X], [c.expr for c in self.constraints])
-        self.lbx, self.ubx = self._variable_bounds()
         self.nlp = {"x": X, "f": objective, "g": g, "p": P}
         self.n_variables, self.n_constraints = X.numel(), g.numel()
         self.derivatives = None if L.free_time else gauss_newton(
@@ -208,17 +231,19 @@ class ConstantAccelerationCollocation:
         return curvature, int(expr.numel())
 
     def _add_point(self, rows: StageRows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
-                   lower: np.ndarray, upper: np.ndarray, effort_weight: ca.MX | np.ndarray) -> None:
-        """Rows of the per-point kernel at ``point`` (the first ``value.numel()`` outputs),
-        with their Jacobian w.r.t. the stage variables, and one reverse sweep for their
-        ``Jᵀλ`` and the gradient of the effort term ``Σ effort_weight·τ²`` at this point."""
+                   kind: str, effort_weight: ca.MX | np.ndarray) -> None:
+        """Rows of the per-point kernel at ``point`` (the first ``value.numel()`` outputs: all of
+        them, ``kind`` "point", or the interval rows, "interval"), with their Jacobian w.r.t. the
+        stage variables, and one reverse sweep for their ``Jᵀλ`` and the gradient of the effort
+        term ``Σ effort_weight·τ²`` at this point."""
         total, n = self.kernels.point.size1_out(0), self.layout.n
         seed = ca.vertcat(2 * effort_weight * value[:n], ca.MX.zeros(total - n))
 
         def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
             padded = ca.vertcat(lam, ca.MX.zeros(total - value.numel())) if value.numel() < total else lam
             return ca.mtimes(selection.T, self.kernels.point_vjp(point, padded + lam_f * seed))
-        rows.add(value, lower, upper, None if jacobian is None else ca.mtimes(jacobian, selection), transposed)
+        rows.add(value, -np.inf, np.inf, None if jacobian is None else ca.mtimes(jacobian, selection), transposed,
+                 kind)
 
     def _named_constraints(self, Q: ca.MX, V: ca.MX, point_start: ca.MX, point_end: ca.MX) -> list[NamedConstraint]:
         """Every limit of the table as (rows, samples): interval quantities at both ends of each

@@ -71,8 +71,9 @@ def run_retime(source: Path, out: Path, force: bool, settings: RetimeSettings = 
     failed (report.json says which); raises InputError for bad input (exit 2), such as a path
     that leaves a joint range, the suspension arms' reach or the gimbal clearance.
     """
+    from planner.output import check_out_dir
     from planner.rig import plan_rig_schedule
-    from planner.run import check_out_dir, report_dict, write_run
+    from planner.run import report_dict, write_run
     from planner.verify import verify
 
     out = Path(out)
