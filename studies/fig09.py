@@ -29,14 +29,16 @@ Calibration (paper Sec. IV gives no masses, lengths or torques):
   amplitude 0.640 N·m (0.64 N·m kept).  The arm is then at rest to within
   2e-3 rad/s (θ2) and 8e-4 rad/s (θ1), so "reached" holds after 2.0 s too.
 
-Result (0..3 s, paper convention): space θ1(2.0 s) = −0.318 rad, θ2 = 0.779 rad;
-ground rig θ1(2.0 s) = −0.276 rad, largest difference 0.21 rad (θ2, at 3.0 s).
-The ground rig lags the space simulation: the uncompensated pulley friction and
-the pulleys' inertia (``TensionLoopParams``) resist the gimbals' vertical motion
-with about 0.25 N, i.e. torques of up to ~0.3 N·m against the 0.64 N·m drive, so
-θ2 falls short, the deceleration torque turns it back before 2.0 s, and it
-drifts back afterwards.  The paper's experiment differed from its simulation by
-0.06 rad in θ1 and in the other direction (θ1 went further, −0.38 rad).
+Result (0..3 s, paper convention): space θ1(2.0 s) = −0.318 rad, θ2 = 0.779 rad; the
+ground rig replaying the same open-loop torque (no motor feed-forward: this is the paper's
+experiment, not a spacebed plan) θ1(2.0 s) = −0.294 rad, largest difference 0.118 rad.
+The ground rig lags the space simulation: the uncompensated pulley friction and the
+pulleys' inertia (``TensionLoopParams``) resist the gimbals' vertical motion, with
+torques of the order of 0.1 N·m against the 0.64 N·m drive.  The paper's experiment
+differed from its simulation by 0.06 rad in θ1 and in the other direction (θ1 went further,
+−0.38 rad): friction and inertia only slow the arm, so they cannot explain it; a tension
+bias can (issue "Trials on the rig").  The figure marks the paper's values: θ1 −0.32 rad
+(simulation) and −0.38 rad (experiment) at 2.0 s, θ2 0.78 rad.
 """
 
 from __future__ import annotations
@@ -49,6 +51,9 @@ from studies._common import PAPER_SIGN, Fig9Run, fig09_run, main, panels, save_f
 
 REPORT_TIME_S = 2.0
 """The paper's "θ1 reaches −0.32 rad within 2.0 s", in s."""
+
+PAPER_VALUES_RAD = {0: (("paper simulation", -0.32), ("paper experiment", -0.38)), 1: (("paper", 0.78),)}
+"""The paper's Fig. 9 values at 2.0 s per joint (θ1, θ2), rad, paper convention (Sec. IV)."""
 
 
 def paper_angles_rad(run: Fig9Run) -> tuple[np.ndarray, np.ndarray]:
@@ -75,9 +80,11 @@ def plot(run: Fig9Run, out_dir: Path) -> Path:
     for j, ax in enumerate(axes):
         ax.plot(run.space.t, space[:, j], "--", label="space simulation (0 g)")
         ax.plot(run.ground.t, ground[:, j], "-", label="ground rig (1 g, wires)")
+        for (label, value), marker in zip(PAPER_VALUES_RAD[j], ("o", "s")):
+            ax.plot([REPORT_TIME_S], [value], marker, color="k", fillstyle="none", label=f"{label}: {value:g} rad")
         ax.set_ylabel(f"θ{j + 1} (rad)")
         ax.grid(True, alpha=0.3)
-    axes[0].legend()
+        ax.legend(fontsize=8)
     return save_figure(fig, out_dir, "fig09_joint_angles")
 
 
