@@ -43,8 +43,12 @@ def _table(limits: Sequence[LimitReport], fidelity: dict[str, float]) -> None:
     for limit in limits:
         print(f"{limit.name:<26}{limit.worst:>12.5g}{limit.bound:>12.5g}{limit.margin:>12.5g}  {limit.unit:<12}"
               f"{'yes' if limit.ok else 'NO ':<5}{limit.where}")
-    for key, value in fidelity.items():
-        print(f"{key:<40}{value:>12.5g}")
+    _figures(fidelity)
+
+
+def _figures(figures: dict[str, float]) -> None:
+    for key, value in figures.items():
+        print(f"{key:<50}{value:>12.5g}")
 
 
 def _plots(run_dir: Path) -> list[Path]:
@@ -152,8 +156,18 @@ def _verify(args: argparse.Namespace) -> int:
         return EXIT_FAILED
     verification = verify(setup, plan, schedule, tracking=args.tracking)
     _table(verification.limits, verification.fidelity)
-    print(("ok: " if verification.ok else "failed: ") + verification.message)
-    return EXIT_OK if verification.ok else EXIT_FAILED
+    ok, message = verification.ok, verification.message
+    if args.flexible is not None:
+        from planner.flexible_check import flexible_fidelity
+        figures = flexible_fidelity(setup, plan, args.flexible)
+        _figures(figures)
+        bound = setup.scenario.limits.fidelity_rad
+        within = figures["max_joint_error_space_vs_ground_flexible_rad"] <= bound
+        ok = ok and within
+        message += f"; flexible links (EI {args.flexible:g} N·m²): " + (
+            f"within {bound:g} rad" if within else f"ground_fidelity missed ({bound:g} rad)")
+    print(("ok: " if ok else "failed: ") + message)
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def _retime(args: argparse.Namespace) -> int:
@@ -237,6 +251,8 @@ def _parser() -> argparse.ArgumentParser:
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
+    p.add_argument("--flexible", type=float, metavar="EI_Nm2",
+                   help="also replay on flexible links of this bending rigidity (N·m², the two-link arm)")
     p = command("retime", "retime a plan's path or waypoints with TOPP-RA, certified on a 1 ms grid", _retime)
     p.add_argument("source", help="a result folder (RUN_DIR) or a WAYPOINTS.toml scenario")
     p.add_argument("--out", required=True, help="result folder")

@@ -48,9 +48,13 @@ EXPECTED = {
                       for key in ("duration_s", "worst_limit_ratio", "max_joint_error_space_vs_ground_rad")},
                      {"time_optimal"}),
     "fidelity": ({"uncompensated_rad", "compensated_rad", "mismodelled_rad"}, {"fidelity"}),
+    "flexible_links": ({"max_joint_diff_rad", "max_motor_angle_diff_rad", "max_tip_deflection_diff_m", "static_sag_m",
+                        "first_mode_hz", "stiffness_within_0_006_rad_Nm2"},
+                       {"flexible_links_sweep", "flexible_links_histories"}),
 }
-SLOW = {"fidelity"}
-"""Studies run here on a shortened input (their own test) rather than in the shared fixture."""
+SLOW = {"fidelity", "flexible_links"}
+"""Studies tested on their own (here on a shortened input, or in tests/test_flexible.py) rather than
+in the shared fixture."""
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
