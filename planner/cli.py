@@ -139,6 +139,8 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from planner.faults import parse_fault, run_faults
+    from planner.output import write_file
     from planner.problem import scenario_from_resolved
     from planner.rig import plan_rig_schedule
     from planner.run import check_plan_fits, load_plan
@@ -149,12 +151,18 @@ def _verify(args: argparse.Namespace) -> int:
     report, plan = load_plan(run_dir)
     setup = _setup(scenario_from_resolved(report["scenario"], str(run_dir / "report.json")), make_setup)
     check_plan_fits(run_dir, plan, setup.robot)
+    faults = [parse_fault(text, setup, plan.duration_s) for text in args.fault]
     try:
         schedule = plan_rig_schedule(setup, plan)
     except SuspensionReachError as error:
         print(f"failed: rig schedule: {error}")
         return EXIT_FAILED
     verification = verify(setup, plan, schedule, tracking=args.tracking)
+    if faults:
+        section = run_faults(setup, plan, verification, faults)
+        write_file(run_dir / "report.json", json.dumps(report | {"faults": section}, indent=2, default=float) + "\n",
+                   force=True, option="RUN_DIR")
+        print(f"faults: {json.dumps(section['detection'], default=float)}; in {run_dir / 'report.json'} \"faults\"")
     _table(verification.limits, verification.fidelity)
     ok, message = verification.ok, verification.message
     if args.flexible is not None:
@@ -251,6 +259,9 @@ def _parser() -> argparse.ArgumentParser:
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@TIME[:SIZE]",
+                   help="inject a rig fault into the ground replay (repeatable; all in one run); the report gets "
+                        "a faults section")
     p.add_argument("--flexible", type=float, metavar="EI_Nm2",
                    help="also replay on flexible links of this bending rigidity (N·m², the two-link arm)")
     p = command("retime", "retime a plan's path or waypoints with TOPP-RA, certified on a 1 ms grid", _retime)

@@ -9,6 +9,7 @@ naming the file, the key or array and what is expected for anything damaged.
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import zipfile
@@ -22,6 +23,7 @@ from numpy.lib.npyio import NpzFile
 
 from dynamics.robot import RobotModel
 from planner.errors import InputError
+from planner.faults import safety_rows
 from planner.limits import speed_bound, torque_bound
 from planner.output import describe, write_folder
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats
@@ -96,6 +98,15 @@ def _verification_arrays(setup: Setup, verification: Verification) -> dict[str, 
     }
 
 
+def _write_safety_csv(setup: Setup, path: Path) -> None:
+    """The rig safety monitor's thresholds (channel, column, bound, unit, source), for a real rig to use."""
+    header, rows = safety_rows(setup)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        writer.writerows(rows)
+
+
 def _write_json(path: Path, content: dict[str, object]) -> None:
     path.write_text(json.dumps(content, indent=2, default=float) + "\n")
 
@@ -117,6 +128,7 @@ def write_run(out: Path, force: bool, report: dict[str, object], setup: Setup | 
             write_rig_csv(rig_schedule, staging / "rig", setup.arms)
             write_motor_csv(verification.t[:-1], verification.tau_rig, setup.robot.arm_joint_names,
                             staging / "rig" / "dd_motors.csv")
+            _write_safety_csv(setup, staging / "rig" / "safety.csv")
             if plots is not None:
                 plots(staging)
         _write_json(staging / "report.json", report)

@@ -112,7 +112,8 @@ EE_EVERY = 10
 """End-effector positions are compared every EE_EVERY 1 ms samples (10 ms)."""
 
 
-def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
+def ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
+    """End-effector positions (K, n_ee, 3) m in W at configurations ``q`` (K, nq)."""
     robot = setup.robot
     model, data = robot.model, robot.model.createData()
     frames = [robot.frame_id(f) for f in robot.ee_frames]
@@ -121,10 +122,6 @@ def _ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
         pin.framesForwardKinematics(model, data, q[k])
         out[k] = [data.oMf[f].translation for f in frames]
     return out
-
-
-EE_EVERY = 10
-"""End-effector positions are compared every EE_EVERY 1 ms samples (10 ms)."""
 
 
 def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
@@ -208,7 +205,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
                for name, truth in rig_corners(rig, setup.scenario.rig_uncertainty)}
     ground = feedforward.ground if not tracking and schedule is None else \
         on_rig(_controlled(setup, planned, rig_series, tracking))
-    ee_space, ee_ground = _ee_positions(setup, space.q[::EE_EVERY]), _ee_positions(setup, ground.q[::EE_EVERY])
+    ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
     ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
     reports, misses = _limits(setup, space, ground, fine, ee_distance)
     limits = tuple(reports)

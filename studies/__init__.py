@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from studies import dd_torque_budget, fidelity, fig09, fig11, fig12, fig13_14, flexible_links, time_optimal
+from studies import dd_torque_budget, faults, fidelity, fig09, fig11, fig12, fig13_14, flexible_links, time_optimal
 
 Figures = Mapping[str, float | Mapping[str, float]]
 Study = Callable[[Path], Figures]
@@ -28,6 +28,7 @@ STUDIES: dict[str, Study] = {
     "time_optimal": time_optimal.study,
     "fidelity": fidelity.study,
     "flexible_links": flexible_links.study,
+    "faults": faults.study,
 }
 
 

@@ -51,8 +51,10 @@ EXPECTED = {
     "flexible_links": ({"max_joint_diff_rad", "max_motor_angle_diff_rad", "max_tip_deflection_diff_m", "static_sag_m",
                         "first_mode_hz", "stiffness_within_0_006_rad_Nm2"},
                        {"flexible_links_sweep", "flexible_links_histories"}),
+    "faults": ({"delay_samples", "excursion_rad", "excursion_mm", "drift_rad", "drift_mm", "detected_fraction",
+                "max_delay_samples", "within_target"}, {"faults_table", "faults_excursion"}),
 }
-SLOW = {"fidelity", "flexible_links"}
+SLOW = {"fidelity", "flexible_links", "faults"}
 """Studies tested on their own (here on a shortened input, or in tests/test_flexible.py) rather than
 in the shared fixture."""
 

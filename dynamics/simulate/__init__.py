@@ -35,31 +35,40 @@ Backends (argument ``backend``):
   implementation.
 
 The rig's values per wire and per suspension joint (friction, pulley inertia, sensor
-bias, tension-loop frequency and damping, suspension-servo gains and limits) are
-:class:`RigValues`, inputs of both backends and of the compiled kernels, so another
-rig never recompiles.  A ground run records the rig's disturbance on the arm
+bias, tension-loop frequency and damping, suspension-servo gains and limits), the wires'
+modes (:class:`WireModes`: attached, frozen, saturated) and the DD motors' law
+(:class:`MotorLaw`: torque limits, a holding controller) are :class:`RigValues`, inputs of
+both backends and of the compiled kernels, so another rig never recompiles; a
+:class:`RigChange` changes them at a rig sample during a run (a fault, a safety stop:
+:mod:`dynamics.faults`, :mod:`dynamics.safety`).  A ground run records the rig's disturbance on the arm
 (:attr:`GroundResult.rig_force`); :func:`dynamics.disturbance.predict_rig_disturbance`
 runs the rig along a prescribed arm motion on the same loop.
 
 Modules: :mod:`.inputs` (torques, schedules, checks), :mod:`.results` (results,
 events, recorder), :mod:`.space`, :mod:`.ground` (the simulators),
-:mod:`.rig_values` (the rig's run-time values), :mod:`.suspension_servo` (the
-suspension servo law), :mod:`.ops` (NumPy and CasADi operations of the shared
-formulas), :mod:`.ground_graph` (the rig's CasADi graphs), :mod:`.ground_compiled`
-(the rig's compiled loop).
+:mod:`.rig_values` (the rig's run-time values), :mod:`.rig_changes` (their changes
+during a run), :mod:`.suspension_servo` (the suspension servo law), :mod:`.wire_modes`
+(a wire's tension and tension servo), :mod:`.motor_law` (what the DD motors apply),
+:mod:`.ops` (NumPy and CasADi operations of the shared formulas), :mod:`.ground_graph`
+(the rig's CasADi graphs), :mod:`.ground_compiled` (the rig's compiled loop).
 """
 
 from dynamics.simulate.ground import simulate_ground
 from dynamics.simulate.inputs import BACKENDS, SuspensionSchedule, TorqueSeries
 from dynamics.simulate.kernels import ground_kernels, space_kernels
+from dynamics.simulate.motor_law import MotorLaw
 from dynamics.simulate.results import GroundResult, SimulationEvent, SimulationResult
+from dynamics.simulate.rig_changes import RigChange
 from dynamics.simulate.rig_values import RigValues, TensionLoops
 from dynamics.simulate.space import simulate_space
 from dynamics.simulate.suspension_servo import ServoLaw
+from dynamics.simulate.wire_modes import WireModes
 
 __all__ = [
     "BACKENDS",
     "GroundResult",
+    "MotorLaw",
+    "RigChange",
     "RigValues",
     "ServoLaw",
     "SimulationEvent",
@@ -67,6 +76,7 @@ __all__ = [
     "SuspensionSchedule",
     "TensionLoops",
     "TorqueSeries",
+    "WireModes",
     "ground_kernels",
     "simulate_ground",
     "simulate_space",

@@ -71,7 +71,8 @@ def run_kernels(runner: KernelCall, grid: np.ndarray, x: np.ndarray, dt: float, 
     ``runner``: buffers of a chunk kernel (``series``: torques on the grid, padded) or of
     a one-step kernel (``series`` None: ``torque`` called every step with the state).
     ``on_sample(k, x, tau)`` runs at every ``sample_steps``-th step before stepping (sets
-    the held inputs) and returns an error message to stop ("" to go on); ``extra(k, x)``
+    the held inputs, may change ``x`` in place: a jump of the rig's state at its sample) and
+    returns an error message to stop ("" to go on); ``extra(k, x)``
     gives the additional recorded series of a recorded step.  A kernel with a ``since``
     input gets each step's start time after its rig sample (s).
     """

@@ -31,6 +31,7 @@ from dynamics.simulate.integrator import rk4_step
 from dynamics.simulate.numeric import GroundRhs, Reference, SuspensionRig
 from dynamics.simulate.ops import NUMPY
 from dynamics.simulate.results import GroundResult, Recorder, non_finite_message, reference_failure_message
+from dynamics.simulate.rig_changes import RigChange, RigTimeline
 from dynamics.simulate.rig_values import RigValues
 from dynamics.simulate.suspension_servo import reference_at
 from dynamics.suspension import SuspensionArm
@@ -42,7 +43,7 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
                     v0: np.ndarray, dt: float = 1e-3, tensions_N: np.ndarray | None = None,
                     schedule: SuspensionSchedule | None = None, ideal: bool = False,
                     record_every: int = 1, backend: str = "compiled",
-                    rig_values: RigValues | None = None) -> GroundResult:
+                    rig_values: RigValues | None = None, changes: Sequence[RigChange] = ()) -> GroundResult:
     """Simulate the robot on the ground rig in 1 g with the wires.
 
     - ``suspension_arms``: one per arm, in wire order (wire k hangs from arm k // 2,
@@ -57,11 +58,13 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
       the paper's ideal: equals the space simulation for rigid links.
     - ``rig_values``: the rig's values per wire and per suspension joint; default those of
       ``rig`` (:meth:`RigValues.of_rig`).  Other values never recompile a kernel.
+    - ``changes``: the rig's values and set-points changing during the run, each at the first rig
+      sample at or after its time (:mod:`.rig_changes`: a fault, a safety stop); the modelled rig only.
     Other arguments as :func:`dynamics.simulate.simulate_space`.  ``dt`` must divide the
     sampling period.
     """
     recorder, failure, susp = run_rig(robot, rig, suspension_arms, tau, t_span, q0, v0, dt, tensions_N, schedule,
-                                      ideal, record_every, backend, rig_values, prescribed=False)
+                                      ideal, record_every, backend, rig_values, prescribed=False, changes=changes)
     return recorder.ground_result(failure, robot, rig.wires, susp)
 
 
@@ -69,7 +72,7 @@ def run_rig(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[Suspens
             drive: TorqueCallable | TorqueSeries, t_span: Sequence[float], q0: np.ndarray, v0: np.ndarray,
             dt: float, tensions_N: np.ndarray | None, schedule: SuspensionSchedule | None, ideal: bool,
             record_every: int, backend: str, rig_values: RigValues | None,
-            prescribed: bool) -> tuple[Recorder, str, SuspensionRig]:
+            prescribed: bool, changes: Sequence[RigChange] = ()) -> tuple[Recorder, str, SuspensionRig]:
     """The rig's time loop behind :func:`simulate_ground` (``drive``: arm torques, N·m) and
     :func:`dynamics.disturbance.predict_rig_disturbance` (``prescribed``: ``drive`` gives the
     arm accelerations, rad/s²); returns the recorder, why it stopped ("" at the end) and the
@@ -89,10 +92,13 @@ def run_rig(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[Suspens
                else np.asarray(tensions_N, dtype=float))
     if nominal.shape != (nw,):
         raise ValueError(f"tensions_N has shape {nominal.shape}: expected ({nw},)")
-    values = (RigValues.of_rig(rig, nw, len(suspension_arms)) if rig_values is None
-              else rig_values).checked(nw, 4 * len(suspension_arms))
-    susp = SuspensionRig(suspension_arms, rig, values.servo)
-    rhs = GroundRhs(robot, rig, susp, nominal, values.loops, ideal, prescribed)
+    if ideal and changes:
+        raise ValueError("changes: the ideal rig has no run-time values to change (ideal=False for changes)")
+    sizes = (nw, 4 * len(suspension_arms), len(robot.arm_joint_names))
+    timeline = RigTimeline(RigValues.of_rig(rig, nw, len(suspension_arms)) if rig_values is None else rig_values,
+                           nominal, changes, grid, per_sample, sizes)
+    susp = SuspensionRig(suspension_arms, rig, timeline.values.servo)
+    rhs = GroundRhs(robot, rig, susp, nominal, timeline.values, ideal, prescribed)
     x = np.concatenate([q0, v0])
     if not ideal:
         try:
@@ -105,19 +111,22 @@ def run_rig(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[Suspens
                                                               prescribed))
              if backend == "compiled" else None)
     if found is not None:
-        failure = run_ground_kernels(found, rhs, values, drive, torque, grid, x, dt, schedule, recorder, per_sample)
+        failure = run_ground_kernels(found, rhs, timeline, drive, torque, grid, x, dt, schedule, recorder, per_sample)
     else:
-        failure = _run_numeric(rhs, torque, grid, x, dt, schedule, recorder, per_sample)
+        failure = _run_numeric(rhs, timeline, torque, grid, x, dt, schedule, recorder, per_sample)
     return recorder, failure, susp
 
 
-def _run_numeric(rhs: GroundRhs, torque: TorqueCallable, grid: np.ndarray, x: np.ndarray, dt: float,
-                 schedule: SuspensionSchedule | None, recorder: Recorder, per_sample: int) -> str:
+def _run_numeric(rhs: GroundRhs, timeline: RigTimeline, torque: TorqueCallable, grid: np.ndarray, x: np.ndarray,
+                 dt: float, schedule: SuspensionSchedule | None, recorder: Recorder, per_sample: int) -> str:
     """:func:`run_rig`'s time loop on the Pinocchio RHS; returns why it stopped ("" when it
     reached the end)."""
     lay = rhs.layout
     reference: Reference | None = None
     for k, t in enumerate(grid):
+        if timeline.due(k):
+            x = timeline.advance(k, x, lay)
+            rhs.use(timeline.values, timeline.nominal_N)
         held_tau = torque(t, x[lay.q], x[lay.v])
         since = (k % per_sample) * dt
         if not rhs.ideal and k % per_sample == 0:

@@ -18,7 +18,7 @@ from dynamics.simulate.inputs import SuspensionSchedule, TorqueCallable, TorqueS
 from dynamics.simulate.kernels import GroundKernels
 from dynamics.simulate.numeric import IK_DIFFERENCE_STEP_S, GroundRhs, Reference
 from dynamics.simulate.results import Recorder, reference_failure_message
-from dynamics.simulate.rig_values import RigValues
+from dynamics.simulate.rig_changes import RigTimeline
 from dynamics.simulate.suspension_servo import reference_at
 from dynamics.suspension import LIMIT_TOLERANCE
 
@@ -26,18 +26,22 @@ _REFERENCE_INPUTS = ("r", "r_dot", "r_ddot")
 """The chunk kernel's inputs of the sampled suspension reference."""
 
 
-def run_ground_kernels(kernels: GroundKernels, rhs: GroundRhs, values: RigValues,
+def run_ground_kernels(kernels: GroundKernels, rhs: GroundRhs, timeline: RigTimeline,
                        tau: TorqueCallable | TorqueSeries, torque: TorqueCallable, grid: np.ndarray, x: np.ndarray,
                        dt: float, schedule: SuspensionSchedule | None, recorder: Recorder, per_sample: int) -> str:
     """The ground simulation from state ``x`` on step times ``grid`` (s) on ``kernels``;
     returns why it stopped ("" when it reached the end).  ``rhs``: the same rig on the
-    numeric models (sizes, limits, the IK's errors); ``values``: the rig's run-time values."""
+    numeric models (sizes, limits, the IK's errors); ``timeline``: the rig's run-time values
+    and set-points, changing at rig samples."""
     series = tau.on_grid(grid, kernels.steps) if isinstance(tau, TorqueSeries) else None
     runner = KernelCall(kernels.chunk if series is not None else kernels.step)
     observer = KernelCall(kernels.observe)
-    for call in (runner, observer):
-        call.input("nominal")[0] = rhs.nominal
-        call.input("rig")[0] = values.vector()
+
+    def use_values() -> None:
+        for call in (runner, observer):
+            call.input("nominal")[0] = timeline.nominal_N
+            call.input("rig")[0] = timeline.values.vector()
+    use_values()
     lay, susp = rhs.layout, rhs.susp
     lower = np.tile(np.concatenate([arm.params.lower for arm in susp.arms]) - LIMIT_TOLERANCE, 3)
     upper = np.tile(np.concatenate([arm.params.upper for arm in susp.arms]) + LIMIT_TOLERANCE, 3)
@@ -75,6 +79,10 @@ def run_ground_kernels(kernels: GroundKernels, rhs: GroundRhs, values: RigValues
         return ik, rate, r_ddot
 
     def on_sample(k: int, x_now: np.ndarray, tau_k: np.ndarray) -> str:
+        if timeline.due(k):
+            x_now[:] = timeline.advance(k, x_now, lay)
+            rhs.use(timeline.values, timeline.nominal_N)
+            use_values()
         try:
             reference = (schedule.sample(grid[k]) if schedule is not None
                          else measured(x_now, held[-1][1] if held else None))

@@ -3,8 +3,9 @@
 The formulas of :class:`dynamics.simulate.numeric.GroundRhs`, rebuilt with ``SX`` on
 :class:`dynamics.symbolic.SymbolicModel` (ABA, RNEA, CRBA, generalised gravity, frame
 positions and their Jacobians); the suspension servo (:class:`ServoLaw`, its reference
-advanced by :func:`reference_at`) and the tension loop
-(:func:`dynamics.wires.tension_loop_rates`) are the very functions the numeric backend
+advanced by :func:`reference_at`), the wires' tension and tension loop
+(:class:`dynamics.simulate.wire_modes.WireModes`) and the DD motors' law
+(:class:`dynamics.simulate.motor_law.MotorLaw`) are the very functions the numeric backend
 runs.  The rig's values (:class:`dynamics.simulate.rig_values.RigValues`) and the tension
 set-points are inputs, not constants: a graph depends on the structure only (models,
 frames, suspension geometry, gravity, the ideal or prescribed mode).
@@ -18,6 +19,7 @@ import casadi as ca
 
 from dynamics.robot import RobotModel
 from dynamics.simulate.layout import StateLayout
+from dynamics.simulate.motor_law import MotorLaw
 from dynamics.simulate.numeric import IK_DIFFERENCE_STEP_S
 from dynamics.simulate.ops import CASADI
 from dynamics.simulate.rig_values import RigValues
@@ -25,7 +27,6 @@ from dynamics.simulate.suspension_servo import reference_at
 from dynamics.suspension import SuspensionArm
 from dynamics.symbolic import SymbolicModel, configuration_rate
 from dynamics.symbolic.spatial import solve_symmetric
-from dynamics.wires import tension_loop_rates
 
 RATE_INPUTS = ("x", "drive", "since", "r", "r_dot", "r_ddot", "nominal", "rig")
 """Inputs of the rig's RHS: state, arm torques (or prescribed arm accelerations), time since
@@ -56,8 +57,9 @@ def _gimbal_kinematics(robot: RobotModel, twin: SymbolicModel, q: ca.SX, v: ca.S
 
 
 def _acceleration(robot: RobotModel, gravity_twin: SymbolicModel, q: ca.SX, v: ca.SX, drive: ca.SX,
-                  force: ca.SX, prescribed: bool) -> ca.SX:
-    """The robot's acceleration (nv,) on the rig (:class:`dynamics.simulate.numeric.RobotDynamics`)."""
+                  force: ca.SX, prescribed: bool, motors: MotorLaw) -> ca.SX:
+    """The robot's acceleration (nv,) on the rig (:class:`dynamics.simulate.numeric.RobotDynamics`),
+    the DD motors applying ``motors``' torques for the commanded ``drive``."""
     zero_g = SymbolicModel(robot.with_gravity(0.0))
     if prescribed:
         a = full_torque(robot, drive)
@@ -65,7 +67,9 @@ def _acceleration(robot: RobotModel, gravity_twin: SymbolicModel, q: ca.SX, v: c
             return a
         base = -solve_symmetric(zero_g.crba()(q)[0:6, 0:6], zero_g.rnea()(q, v, a)[0:6])
         return ca.vertcat(base, a[6:])
-    generalized = full_torque(robot, drive) + force
+    tau = motors.torque(drive, q[[int(i) for i in robot.arm_q_indices]], v[[int(i) for i in robot.arm_v_indices]],
+                        CASADI)
+    generalized = full_torque(robot, tau) + force
     if not robot.floating:
         return gravity_twin.aba()(q, v, generalized)
     arm_gravity = gravity_twin.gravity()(q)
@@ -80,7 +84,8 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
                      arms: Sequence[SuspensionArm], ideal: bool, prescribed: bool,
                      tag: str) -> tuple[ca.Function, ca.Function]:
     """The rig's RHS (:data:`RATE_INPUTS`) -> ẋ and its observation (x, nominal, rig) ->
-    :data:`OBSERVE_OUTPUTS`.  The ideal rig ignores the references and the rig values."""
+    :data:`OBSERVE_OUTPUTS`.  The ideal rig ignores the references and the rig values but the
+    DD motors' law."""
     layout = StateLayout(robot.model.nq, robot.model.nv, len(robot.gimbal_frames), 4 * len(arms), ideal)
     nv, nw, ns4 = layout.nv, layout.nw, layout.ns4
     x = ca.SX.sym("x", layout.size)
@@ -88,8 +93,10 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
     since = ca.SX.sym("since")
     r, r_dot, r_ddot = (ca.SX.sym(name, ns4) for name in ("r", "r_dot", "r_ddot"))
     nominal = ca.SX.sym("nominal", nw)
-    rig = ca.SX.sym("rig", RigValues.size(nw, ns4))
-    values = RigValues.of_vector(rig, nw, ns4)
+    n_arm = len(robot.arm_joint_names)
+    rig = ca.SX.sym("rig", RigValues.size(nw, ns4, n_arm))
+    values = RigValues.of_vector(rig, nw, ns4, n_arm)
+    _, _, modes, motors = values.complete()
     q, v = x[layout.q], x[layout.v]
     gravity_twin = SymbolicModel(robot.with_gravity(gravity_m_s2))
     g_W, jac = _gimbal_kinematics(robot, gravity_twin, q, v)
@@ -108,7 +115,7 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
                 point = arm_twin.frame_position(frame)(qi)
                 s_W.append(point)
                 s_dot.append(ca.mtimes(ca.jacobian(point, qi), vi))
-        tension = nominal - values.loops.sensor_bias_N + servo_states[0::2]
+        tension = modes.tension(values.loops.sensor_bias_N, nominal, servo_states[0::2], CASADI)
     lengths, inclinations, payouts = [], [], []
     force = ca.SX.zeros(nv)
     for k in range(nw):
@@ -121,10 +128,10 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
         force = force + ca.mtimes(jac[k].T, ca.fmax(tension[k], 0.0) * unit)
 
     parts = [configuration_rate(robot.floating, q, v),
-             _acceleration(robot, gravity_twin, q, v, drive, force, prescribed)]
+             _acceleration(robot, gravity_twin, q, v, drive, force, prescribed, motors)]
     if not ideal:
-        y_dot, w_dot = tension_loop_rates(values.loops, servo_states[0::2], servo_states[1::2],
-                                          ca.vertcat(*payouts), tanh=ca.tanh)
+        y_dot, w_dot = modes.rates(values.loops, servo_states[0::2], servo_states[1::2], ca.vertcat(*payouts),
+                                   tanh=ca.tanh)
         parts += [value for k in range(nw) for value in (y_dot[k], w_dot[k])]
         inertia = ca.vertcat(*[ca.diag(SymbolicModel(arm.model).crba()(q_s[4 * i:4 * i + 4]))
                                for i, arm in enumerate(arms)])

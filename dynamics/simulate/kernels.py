@@ -18,8 +18,9 @@ caches the library by a hash of its source and ``casadi.external`` loads it.
 Kernels are kept per process, keyed by a fingerprint of the Pinocchio models (joints,
 placements, inertias, frames) and the rig's structure (gravity, suspension geometry,
 ideal or prescribed mode), so a payload added to a model in code gets its own kernel,
-while a rig with other friction, pulley inertia, bias or servo gains and limits reuses
-it (those are inputs, :class:`dynamics.simulate.rig_values.RigValues`).  The kernels are
+while a rig with other friction, pulley inertia, bias, servo gains and limits, wire modes
+or DD motor law reuses it (those are inputs, :class:`dynamics.simulate.rig_values.RigValues`,
+which may change at a rig sample).  The kernels are
 immutable; each simulation binds its own buffers (:class:`dynamics.simulate.compiled_loop.KernelCall`).
 """
 

@@ -24,10 +24,10 @@ from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.simulate.layout import StateLayout
 from dynamics.simulate.ops import NUMPY
-from dynamics.simulate.rig_values import TensionLoops
+from dynamics.simulate.rig_values import RigValues
 from dynamics.simulate.suspension_servo import ServoLaw, reference_at
 from dynamics.suspension import SuspensionArm
-from dynamics.wires import WireGeometry, tension_loop_derivative, wire_geometry
+from dynamics.wires import WireGeometry, wire_geometry
 
 Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Suspension-joint reference ``(r, ṙ, r̈)``, each (4·ns,), as sampled; it advances inside
@@ -167,18 +167,23 @@ class Wires:
 class GroundRhs:
     """The ground rig's right-hand side on the Pinocchio models (state: :class:`StateLayout`).
 
-    ``nominal_N`` (nw,): the tension servos' set-points, N; ``loops``: their per-wire values;
-    ``prescribed``: the arm's accelerations are given (:meth:`rate`'s ``drive``) instead of its
-    torques, the base emulated around them."""
+    ``nominal_N`` (nw,): the tension servos' set-points, N; ``values``: the rig's run-time values
+    (checked; :meth:`use` replaces both); ``prescribed``: the arm's accelerations are given
+    (:meth:`rate`'s ``drive``) instead of its torques, the base emulated around them."""
 
     def __init__(self, robot: RobotModel, rig: RigParams, susp: SuspensionRig, nominal_N: np.ndarray,
-                 loops: TensionLoops, ideal: bool, prescribed: bool = False):
-        self.robot, self.rig, self.susp, self.nominal, self.ideal = robot, rig, susp, nominal_N, ideal
-        self.loops, self.prescribed = loops, prescribed
+                 values: RigValues, ideal: bool, prescribed: bool = False):
+        self.robot, self.rig, self.susp, self.ideal, self.prescribed = robot, rig, susp, ideal, prescribed
+        self.use(values, nominal_N)
         self.dyn = RobotDynamics(robot, rig.gravity_m_s2)
         self.layout = StateLayout(robot.model.nq, robot.model.nv, len(robot.gimbal_frames), 4 * len(susp.arms),
                                   ideal)
         self.frame_ids = [robot.frame_id(f) for f in robot.gimbal_frames]
+
+    def use(self, values: RigValues, nominal_N: np.ndarray) -> None:
+        """From now on the rig's run-time ``values`` (checked) and set-points ``nominal_N`` (nw,) N."""
+        self.values, self.nominal = values, nominal_N
+        self.loops, self.susp.servo, self.modes, self.motors = values.complete()
 
     def gimbals(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gimbal points (nw, 3) in W and their linear Jacobians (nw, 3, nv), LOCAL_WORLD_ALIGNED."""
@@ -191,8 +196,9 @@ class GroundRhs:
 
     def wires(self, x: np.ndarray) -> Wires:
         """The wires at state ``x``: suspension points from the servoed arms (vertically
-        above the gimbals at H_s on the ideal rig), true tensions: the set-point less the sensor
-        bias plus the servo error (the set-point on the ideal rig)."""
+        above the gimbals at H_s on the ideal rig), true tensions of the wires' modes
+        (:meth:`dynamics.simulate.wire_modes.WireModes.tension`: for a sound wire the set-point
+        less the sensor bias plus the servo error; the set-point on the ideal rig)."""
         lay = self.layout
         v = x[lay.v]
         g_W, jac = self.gimbals(x[lay.q])
@@ -202,7 +208,8 @@ class GroundRhs:
             tension = self.nominal.copy()
         else:
             s_W, s_dot = self.susp.points_and_velocities(x[lay.q_s], x[lay.v_s])
-            tension = self.nominal - self.loops.sensor_bias_N + x[lay.servo].reshape(lay.nw, 2)[:, 0]
+            tension = self.modes.tension(self.loops.sensor_bias_N, self.nominal, x[lay.servo].reshape(lay.nw, 2)[:, 0],
+                                         NUMPY)
         geometry = wire_geometry(g_W, s_W)
         payout = np.einsum("ki,ki->k", geometry.unit, s_dot - np.einsum("kiv,v->ki", jac, v))
         pull = np.maximum(tension, 0.0)
@@ -216,15 +223,19 @@ class GroundRhs:
         lay = self.layout
         q, v = x[lay.q], x[lay.v]
         w = self.wires(x)
-        a = (self.dyn.prescribed_acceleration(q, v, drive) if self.prescribed
-             else self.dyn.rig_acceleration(q, v, self.dyn.full_torque(drive) + w.force))
+        if self.prescribed:
+            a = self.dyn.prescribed_acceleration(q, v, drive)
+        else:
+            tau = self.motors.torque(drive, q[self.robot.arm_q_indices], v[self.dyn.arm_v], NUMPY)
+            a = self.dyn.rig_acceleration(q, v, self.dyn.full_torque(tau) + w.force)
         parts = [self.dyn.configuration_rate(q, v), a]
         if not self.ideal:
             if reference is None:
                 raise ValueError("the rig's right-hand side needs a suspension reference (r, r_dot, r_ddot)")
             y = x[lay.servo].reshape(lay.nw, 2)
             q_s, v_s = x[lay.q_s], x[lay.v_s]
-            parts += [tension_loop_derivative(self.loops, y, w.payout).ravel(),
+            y_dot, w_dot = self.modes.rates(self.loops, y[:, 0], y[:, 1], w.payout)
+            parts += [np.stack([y_dot, w_dot], axis=-1).ravel(),
                       v_s, self.susp.servo_acceleration(q_s, v_s, reference_at(reference, since_s))]
         return np.concatenate(parts)
 
