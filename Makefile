@@ -23,6 +23,9 @@ demo: venv
 	$(BIN)/spacebed plan dual-arm-reach --out $(OUT) --force
 
 test: venv
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
+		echo "chromium not installed: the browser checks in tests/test_view.py will skip"
 	$(BIN)/python -m mypy dynamics planner studies benchmarks tests
 	$(BIN)/python -m pytest
 

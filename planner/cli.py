@@ -53,7 +53,17 @@ def _figures(figures: dict[str, float]) -> None:
 
 def _plots(run_dir: Path) -> list[Path]:
     from studies.run_plots import plot_run
-    return plot_run(run_dir)
+    from studies.view import snapshot, write_view
+    return [*plot_run(run_dir), snapshot(run_dir), write_view(run_dir)]
+
+
+def _view(args: argparse.Namespace) -> int:
+    from planner.output import check_out_file
+    from studies.view import write_view
+    run_dir = _given_path("RUN_DIR", args.run_dir)
+    out = None if args.out is None else check_out_file(_given_path("--out", args.out), args.force)
+    print(f"wrote {write_view(run_dir, out)}: open it in a browser (one file, no network needed)")
+    return EXIT_OK
 
 
 def _setup(scenario: Scenario, make_setup: Callable[[Scenario], Setup]) -> Setup:
@@ -254,7 +264,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace an existing result folder")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
     p.add_argument("--warm-start", metavar="RUN_DIR", help="start the solver from the solution of an earlier run")
     p = command("verify", "re-run the verification of a result folder", _verify)
     p.add_argument("run_dir")
@@ -268,7 +278,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("source", help="a result folder (RUN_DIR) or a WAYPOINTS.toml scenario")
     p.add_argument("--out", required=True, help="result folder")
     p.add_argument("--force", action="store_true", help="replace an existing result folder")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
+    p = command("view", "write a 3-D replay of a result folder (plan or retime) as one HTML file", _view)
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a result folder: plan.npz, verification.npz, report.json")
+    p.add_argument("--out", help="the HTML file (default RUN_DIR/view.html, always replaced)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     command("scenarios", "list the built-in scenarios", _scenarios)
     p = command("study", "run a study (paper figure or analysis)", _study)
     p.add_argument("name")

@@ -120,6 +120,7 @@ def write_run(out: Path, force: bool, report: dict[str, object], setup: Setup | 
     "retime") goes into the marker.  Raises InputError naming ``--out`` where it cannot."""
 
     def fill(staging: Path) -> None:
+        _write_json(staging / "report.json", report)
         if report["status"] == PlanStatus.OK.value and setup and plan and schedule and verification:
             rig_schedule = schedule.every(SAMPLES_PER_RIG_PERIOD)
             np.savez(staging / "plan.npz", allow_pickle=False,
@@ -131,7 +132,6 @@ def write_run(out: Path, force: bool, report: dict[str, object], setup: Setup | 
             _write_safety_csv(setup, staging / "rig" / "safety.csv")
             if plots is not None:
                 plots(staging)
-        _write_json(staging / "report.json", report)
 
     return write_folder(out, kind, fill, force)
 
