@@ -196,6 +196,15 @@ def _retime(args: argparse.Namespace) -> int:
                       plots=None if args.no_plots else _plots)
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from planner.sweep.run import run_sweep
+    from studies.sweep_plots import plot_sweep
+    out = _given_path("--out", args.out)
+    code = run_sweep(_given_path("SWEEP.toml", args.sweep), out, args.workers, args.scheduler, args.resume)
+    plot_sweep(out)
+    return code
+
+
 def _scenarios(_: argparse.Namespace) -> int:
     from planner.problem import builtin_scenarios
     for name, description in builtin_scenarios().items():
@@ -283,6 +292,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR", help="a result folder: plan.npz, verification.npz, report.json")
     p.add_argument("--out", help="the HTML file (default RUN_DIR/view.html, always replaced)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p = command("sweep", "run a campaign of plans, verifications or rig-truth replays on Dask", _sweep)
+    p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep: base scenario, swept keys, rig truth, task")
+    p.add_argument("--out", required=True, help="result folder: results.csv (row by row), summary.json, figures")
+    p.add_argument("--workers", type=int, help="local worker processes (0: in this process; default: the cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--resume", action="store_true", help="run only the tasks without a row in --out")
     command("scenarios", "list the built-in scenarios", _scenarios)
     p = command("study", "run a study (paper figure or analysis)", _study)
     p.add_argument("name")

@@ -14,7 +14,18 @@ import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from studies import dd_torque_budget, faults, fidelity, fig09, fig11, fig12, fig13_14, flexible_links, time_optimal
+from studies import (
+    dd_torque_budget,
+    faults,
+    fidelity,
+    fidelity_envelope,
+    fig09,
+    fig11,
+    fig12,
+    fig13_14,
+    flexible_links,
+    time_optimal,
+)
 
 Figures = Mapping[str, float | Mapping[str, float]]
 Study = Callable[[Path], Figures]
@@ -29,6 +40,7 @@ STUDIES: dict[str, Study] = {
     "fidelity": fidelity.study,
     "flexible_links": flexible_links.study,
     "faults": faults.study,
+    "fidelity_envelope": fidelity_envelope.study,
 }
 
 

@@ -53,8 +53,10 @@ EXPECTED = {
                        {"flexible_links_sweep", "flexible_links_histories"}),
     "faults": ({"delay_samples", "excursion_rad", "excursion_mm", "drift_rad", "drift_mm", "detected_fraction",
                 "max_delay_samples", "within_target"}, {"faults_table", "faults_excursion"}),
+    "fidelity_envelope": ({"p50_rad", "p95_rad", "max_rad", "samples", "uncompensated_p50_rad",
+                           "uncompensated_p95_rad", "within_fidelity_limit_fraction"}, {"fidelity_envelope"}),
 }
-SLOW = {"fidelity", "flexible_links", "faults"}
+SLOW = {"fidelity", "flexible_links", "faults", "fidelity_envelope"}
 """Studies tested on their own (here on a shortened input, or in tests/test_flexible.py) rather than
 in the shared fixture."""
 
