@@ -205,6 +205,34 @@ def _sweep(args: argparse.Namespace) -> int:
     return code
 
 
+def _trial(args: argparse.Namespace) -> int:
+    from planner.trial.rig_truth import parse_assignments
+    from planner.trial.simulated import SensorNoise, run_trial
+    path = run_trial(_given_path("RUN_DIR", args.run_dir), _given_path("--out", args.out),
+                     parse_assignments("--rig", args.rig), SensorNoise.parse(args.noise), args.seed, args.force)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _identify(args: argparse.Namespace) -> int:
+    from planner.output import check_out_file
+    from planner.trial.identify import identify, write_fit
+    check_out_file(args.out, args.force)
+    run_dir = _given_path("--run", args.run)
+    fit = identify([_given_path("LOG", path) for path in args.logs], run_dir)
+    print("\n".join(fit.summary()))
+    print(f"wrote {write_fit(Path(args.out), fit, str(run_dir), args.force)}")
+    return EXIT_OK
+
+
+def _refine(args: argparse.Namespace) -> int:
+    from planner.output import check_out_dir
+    from planner.trial.refine import refine
+    check_out_dir(args.out, args.force)
+    return refine(_given_path("RUN_DIR", args.run_dir), _given_path("--log", args.log), Path(args.out), args.force,
+                  plots=None if args.no_plots else _plots)
+
+
 def _scenarios(_: argparse.Namespace) -> int:
     from planner.problem import builtin_scenarios
     for name, description in builtin_scenarios().items():
@@ -298,6 +326,25 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="local worker processes (0: in this process; default: the cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument("--resume", action="store_true", help="run only the tasks without a row in --out")
+    p = command("trial", "replay a run's rig motor schedule on a simulated rig and write its 1 ms trial log", _trial)
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", required=True, metavar="LOG.csv", help="the trial log (CSV, units in the header)")
+    p.add_argument("--rig", action="append", default=[], metavar="KEY=VALUE",
+                   help="the simulated rig's value (all wires, or KEY[wire]=VALUE for one)")
+    p.add_argument("--noise", action="append", default=[], metavar="typical|KEY=VALUE", help="sensor noise")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    p.add_argument("--force", action="store_true", help="replace an existing log file")
+    p = command("identify", "fit the rig's friction, pulley inertia and tension bias from trial logs", _identify)
+    p.add_argument("logs", nargs="+", metavar="LOG.csv")
+    p.add_argument("--run", required=True, metavar="RUN_DIR", help="the run the trials replayed")
+    p.add_argument("--out", required=True, metavar="rig-fit.toml", help="the fitted [rig] keys and their deviations")
+    p.add_argument("--force", action="store_true", help="replace an existing fit file")
+    p = command("refine", "refine the rig's motor schedule from a trial log and re-verify", _refine)
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--log", required=True, metavar="LOG.csv")
+    p.add_argument("--out", required=True, metavar="RUN2", help="the refined run folder")
+    p.add_argument("--force", action="store_true", help="replace an existing result folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
     command("scenarios", "list the built-in scenarios", _scenarios)
     p = command("study", "run a study (paper figure or analysis)", _study)
     p.add_argument("name")

@@ -13,6 +13,7 @@ import os
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 from studies import (
     dd_torque_budget,
@@ -25,9 +26,10 @@ from studies import (
     fig13_14,
     flexible_links,
     time_optimal,
+    trials,
 )
 
-Figures = Mapping[str, float | Mapping[str, float]]
+Figures = Mapping[str, "float | Figures"]
 Study = Callable[[Path], Figures]
 
 STUDIES: dict[str, Study] = {
@@ -41,13 +43,13 @@ STUDIES: dict[str, Study] = {
     "flexible_links": flexible_links.study,
     "faults": faults.study,
     "fidelity_envelope": fidelity_envelope.study,
+    "trials": trials.study,
 }
 
 
-def _as_floats(figures: Figures) -> dict[str, float | dict[str, float]]:
-    """Plain floats (JSON numbers) for NumPy scalars, one level of nesting deep."""
-    return {key: ({k: float(v) for k, v in value.items()} if isinstance(value, Mapping) else float(value))
-            for key, value in figures.items()}
+def _as_floats(figures: Figures) -> dict[str, Any]:
+    """Plain floats (JSON numbers) for NumPy scalars, at any depth of nesting."""
+    return {key: (_as_floats(value) if isinstance(value, Mapping) else float(value)) for key, value in figures.items()}
 
 
 def _write_json_atomically(path: Path, figures: Figures) -> None:
@@ -63,7 +65,7 @@ def _write_json_atomically(path: Path, figures: Figures) -> None:
         raise
 
 
-def run_study(name: str, out_dir: Path) -> dict[str, float | dict[str, float]]:
+def run_study(name: str, out_dir: Path) -> dict[str, Any]:
     """Run study ``name``, writing its PNGs and ``out_dir/NAME.json``; return its figures.
 
     Creates ``out_dir``.  Raises ValueError listing the valid names for an unknown name.

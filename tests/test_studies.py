@@ -55,8 +55,9 @@ EXPECTED = {
                 "max_delay_samples", "within_target"}, {"faults_table", "faults_excursion"}),
     "fidelity_envelope": ({"p50_rad", "p95_rad", "max_rad", "samples", "uncompensated_p50_rad",
                            "uncompensated_p95_rad", "within_fidelity_limit_fraction"}, {"fidelity_envelope"}),
+    "trials": ({"error_by_trial_rad", "timing_s", "fig09_identified"}, {"trials"}),
 }
-SLOW = {"fidelity", "flexible_links", "faults", "fidelity_envelope"}
+SLOW = {"fidelity", "flexible_links", "faults", "fidelity_envelope", "trials"}
 """Studies tested on their own (here on a shortened input, or in tests/test_flexible.py) rather than
 in the shared fixture."""
 

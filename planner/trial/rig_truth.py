@@ -1,0 +1,132 @@
+"""The rig a simulated trial runs on: the run's rig model with some tension-servo values changed.
+
+A simulated trial stands in for the hardware, whose pulleys, servos and sensors are never
+exactly the model.  ``KEY=VALUE`` overrides (``spacebed trial --rig KEY=VALUE``) change
+the tension servos of every wire (``pulley_friction_N=1.2``) or of one wire, named or
+numbered in wire order (``sensor_bias_N[gimbal_J2]=0.61``, ``sensor_bias_N[0]=0.61``).
+:data:`KEYS` lists them with their units and allowed values.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from dynamics.params import RigParams, TensionLoopParams
+from dynamics.simulate import RigValues, TensionLoops
+from planner.errors import InputError, printable
+from planner.setup import Setup
+
+
+@dataclass(frozen=True)
+class Key:
+    """One override: what it is (with its unit), the allowed values, whether one wire may
+    differ, and its least value (``low_open``: the least value itself is not allowed)."""
+
+    meaning: str
+    per_wire: bool
+    low: float = -math.inf
+    low_open: bool = False
+    high: float = math.inf
+
+    def allows(self, value: float) -> bool:
+        """Whether ``value`` is in range."""
+        above = value > self.low if self.low_open else value >= self.low
+        return math.isfinite(value) and above and value <= self.high
+
+    @property
+    def allowed(self) -> str:
+        """The range in words."""
+        low = "" if self.low == -math.inf else f"{'>' if self.low_open else '>='} {self.low:g}"
+        high = "" if self.high == math.inf else f"<= {self.high:g}"
+        return " and ".join(p for p in (low, high) if p) or "any finite number"
+
+
+KEYS: dict[str, Key] = {
+    "pulley_friction_N": Key("Coulomb friction of the pulleys reflected to the wire, N, before compensation",
+                             False, 0.0),
+    "friction_compensation": Key("fraction of the pulley friction the servo cancels, 0..1", False, 0.0, high=1.0),
+    "residual_friction_N": Key("pulley friction left after compensation, N", True, 0.0),
+    "friction_velocity_m_s": Key("pay-out speed of the friction's tanh smoothing, m/s", True, 0.0, True),
+    "effective_mass_kg": Key("pulley inertia reflected to the wire, kg", True, 0.0),
+    "sensor_bias_N": Key("tension sensor bias (measured minus true), N", True),
+    "natural_frequency_hz": Key("tension servo's closed-loop natural frequency, Hz", True, 0.0, True),
+    "damping_ratio": Key("tension servo's closed-loop damping ratio, -", True, 0.0, True),
+}
+"""The rig values a trial may change."""
+
+_KEY = re.compile(r"^(?P<key>[A-Za-z_]+)(?:\[(?P<wire>[^\[\]]+)\])?$")
+
+_LOOP_PARAMS = frozenset(f.name for f in fields(TensionLoopParams))
+_LOOP_VALUES = frozenset(f.name for f in fields(TensionLoops))
+
+
+def parse_assignments(option: str, items: Sequence[str]) -> dict[str, float]:
+    """``KEY=VALUE`` command-line items as a dictionary of numbers (the last one of a key wins);
+    InputError naming ``option`` and the item otherwise."""
+    out: dict[str, float] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"{option} {printable(repr(item))}: KEY=VALUE expected")
+        try:
+            out[key.strip()] = float(text)
+        except ValueError:
+            raise InputError(f"{option} {printable(repr(item))}: the value {printable(repr(text))} is not a "
+                             f"number") from None
+    return out
+
+
+def _wire_index(option: str, item: str, wire: str, names: tuple[str, ...]) -> int:
+    """The wire named or numbered ``wire`` (a name's last part, ``gimbal_J3``, names it where one
+    wire alone ends so)."""
+    if wire.isdigit() and int(wire) < len(names):
+        return int(wire)
+    matches = [i for i, name in enumerate(names) if name == wire or name.split("/")[-1] == wire]
+    if len(matches) != 1:
+        raise InputError(f"{option} {printable(repr(item))}: wire {printable(repr(wire))} "
+                         f"{'is ambiguous' if matches else 'unknown'}; allowed: "
+                         + ", ".join(f"{i} or {name}" for i, name in enumerate(names)))
+    return matches[0]
+
+
+def rig_with(setup: Setup, overrides: Mapping[str, float],
+             option: str = "--rig") -> tuple[RigParams, RigValues]:
+    """The run's rig with ``overrides`` (:data:`KEYS`) applied: its parameters (every wire's
+    values) and its run-time values per wire (one wire's values).  InputError naming ``option``,
+    the key, the value and what is allowed for anything else."""
+    wires = tuple(setup.robot.gimbal_frames)
+    common: dict[str, float] = {}
+    each: list[tuple[str, int | None, float]] = []
+    for item, value in overrides.items():
+        match = _KEY.match(item.strip())
+        key = KEYS.get(match["key"]) if match else None
+        if match is None or key is None:
+            raise InputError(f"{option} {printable(repr(item))}: unknown key; allowed: {', '.join(KEYS)} (each of "
+                             f"{', '.join(k for k, spec in KEYS.items() if spec.per_wire)} also KEY[wire])")
+        if not key.allows(value):
+            raise InputError(f"{option} {item}={value!r}: {key.meaning}: allowed {key.allowed}")
+        if match["wire"] is not None and not key.per_wire:
+            raise InputError(f"{option} {printable(repr(item))}: {match['key']} is one value for every wire; "
+                             f"give it without [wire]")
+        if match["wire"] is None and match["key"] in _LOOP_PARAMS:
+            common[match["key"]] = value
+        else:
+            wire = None if match["wire"] is None else _wire_index(option, item, match["wire"], wires)
+            each.append((match["key"], wire, value))
+    try:
+        rig = replace(setup.rig, tension_loop=replace(setup.rig.tension_loop, **common))
+    except ValueError as error:
+        raise InputError(f"{option}: {error}") from error
+    values = RigValues.of_rig(rig, len(wires), len(setup.arms))
+    loops = {name: np.array(getattr(values.loops, name), dtype=float) for name in _LOOP_VALUES}
+    for name, wire, value in each:
+        if wire is None:
+            loops[name][:] = value
+        else:
+            loops[name][wire] = value
+    return rig, replace(values, loops=TensionLoops(**loops))
