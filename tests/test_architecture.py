@@ -43,8 +43,8 @@ def test_dynamics_knows_nothing_of_planning_or_plots() -> None:
 
 def test_only_the_cli_reaches_studies_and_only_lazily() -> None:
     for path in _modules("planner"):
-        if path.name == "cli.py":
-            assert "studies" not in _imports(path, True), "planner/cli.py imports studies at module level"
+        if path.parent.name == "cli":
+            assert "studies" not in _imports(path, True), f"{path.relative_to(ROOT)} imports studies at module level"
             continue
         upward = _imports(path, False) & {"studies", "matplotlib"}
         assert not upward, f"{path.relative_to(ROOT)} imports {upward}"

@@ -1,0 +1,173 @@
+"""The ``spacebed`` command line: its grammar, its exit codes and its handling of every error.
+
+Subcommands: plan, verify, retime, view, sweep, trial, identify, refine, scenarios, study,
+export-urdf, summary; their handlers are :mod:`planner.cli.commands`.
+
+Exit codes: 0 ok, 1 infeasible plan or failed check, 2 bad input (named on stderr),
+3 internal error (a one-line summary on stderr, the traceback saved to a file whose
+path is printed), 130 interrupted (Ctrl-C), 141 output pipe closed.  Output locations
+are checked before any work starts (:mod:`planner.output`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from dynamics.errors import CompileError
+from planner.cli import commands
+from planner.cli.commands import (
+    EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
+    EXIT_FAILED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+)
+from planner.errors import InputError
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
+
+DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spacebed", description=DESCRIPTION)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def command(name: str, help_text: str, handler: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text)
+        p.set_defaults(handler=handler)
+        return p
+
+    p = command("plan", "plan a scenario, write its rig schedules, verify it by simulation", commands.plan_command)
+    p.add_argument("scenario", nargs="?", default="dual-arm-reach", help="built-in name or FILE.toml")
+    p.add_argument("--out", required=True, help="result folder (DESIGN.md §5)")
+    p.add_argument("--force", action="store_true", help="replace an existing result folder")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
+    p.add_argument("--warm-start", metavar="RUN_DIR", help="start the solver from the solution of an earlier run")
+    p = command("verify", "re-run the verification of a result folder", commands.verify_command)
+    p.add_argument("run_dir")
+    p.add_argument("--tracking", action="store_true", help="verify with a joint tracking controller")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@TIME[:SIZE]",
+                   help="inject a rig fault into the ground replay (repeatable; all in one run); the report gets "
+                        "a faults section")
+    p.add_argument("--flexible", type=float, metavar="EI_Nm2",
+                   help="also replay on flexible links of this bending rigidity (N·m², the two-link arm)")
+    p = command("retime", "retime a plan's path or waypoints with TOPP-RA, certified on a 1 ms grid",
+                commands.retime_command)
+    p.add_argument("source", help="a result folder (RUN_DIR) or a WAYPOINTS.toml scenario")
+    p.add_argument("--out", required=True, help="result folder")
+    p.add_argument("--force", action="store_true", help="replace an existing result folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
+    p = command("view", "write a 3-D replay of a result folder (plan or retime) as one HTML file",
+                commands.view_command)
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a result folder: plan.npz, verification.npz, report.json")
+    p.add_argument("--out", help="the HTML file (default RUN_DIR/view.html, always replaced)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p = command("sweep", "run a campaign of plans, verifications or rig-truth replays on Dask", commands.sweep_command)
+    p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep: base scenario, swept keys, rig truth, task")
+    p.add_argument("--out", required=True, help="result folder: results.csv (row by row), summary.json, figures")
+    p.add_argument("--workers", type=int, help="local worker processes (0: in this process; default: the cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--resume", action="store_true", help="run only the tasks without a row in --out")
+    p = command("trial", "replay a run's rig motor schedule on a simulated rig and write its 1 ms trial log",
+                commands.trial_command)
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", required=True, metavar="LOG.csv", help="the trial log (CSV, units in the header)")
+    p.add_argument("--rig", action="append", default=[], metavar="KEY=VALUE",
+                   help="the simulated rig's value (all wires, or KEY[wire]=VALUE for one)")
+    p.add_argument("--noise", action="append", default=[], metavar="typical|KEY=VALUE", help="sensor noise")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    p.add_argument("--force", action="store_true", help="replace an existing log file")
+    p = command("identify", "fit the rig's friction, pulley inertia and tension bias from trial logs",
+                commands.identify_command)
+    p.add_argument("logs", nargs="+", metavar="LOG.csv")
+    p.add_argument("--run", required=True, metavar="RUN_DIR", help="the run the trials replayed")
+    p.add_argument("--out", required=True, metavar="rig-fit.toml", help="the fitted [rig] keys and their deviations")
+    p.add_argument("--force", action="store_true", help="replace an existing fit file")
+    p = command("refine", "refine the rig's motor schedule from a trial log and re-verify", commands.refine_command)
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--log", required=True, metavar="LOG.csv")
+    p.add_argument("--out", required=True, metavar="RUN2", help="the refined run folder")
+    p.add_argument("--force", action="store_true", help="replace an existing result folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the 3-D view")
+    command("scenarios", "list the built-in scenarios", commands.scenarios_command)
+    p = command("study", "run a study (paper figure or analysis)", commands.study_command)
+    p.add_argument("name")
+    p.add_argument("--out", default="runs/studies", help="folder for the PNGs and NAME.json")
+    p = command("export-urdf", "write the default dual-arm robot as URDF", commands.export_urdf_command)
+    p.add_argument("--out", required=True, help="URDF file to write")
+    p.add_argument("--force", action="store_true", help="replace an existing file (never a folder)")
+    command("summary", "print the default robot and rig", commands.summary_command)
+    return parser
+
+
+def _crash_folder() -> Path:
+    configured = os.environ.get("SPACEBED_CACHE")
+    return (Path(configured) if configured else Path.home() / ".cache" / "spacebed") / "crash"
+
+
+def _save_traceback(error: BaseException, argv: Sequence[str]) -> str:
+    """Write the traceback of ``error`` to a new file under the crash folder (the temp folder
+    where that cannot be written); returns its path, or why it could not be saved."""
+    from planner.output import version
+    text = (f"spacebed {version()} on Python {sys.version.split()[0]}\nargv: {list(argv)}\n\n"
+            + "".join(traceback.format_exception(error)))
+    problems = []
+    for folder in (_crash_folder, lambda: Path(tempfile.gettempdir())):
+        try:
+            where = folder()
+            where.mkdir(parents=True, exist_ok=True)
+            handle, name = tempfile.mkstemp(prefix=time.strftime("crash-%Y%m%d-%H%M%S-"), suffix=".txt", dir=where)
+            with os.fdopen(handle, "w") as stream:
+                stream.write(text)
+            return name
+        except (OSError, RuntimeError) as problem:
+            problems.append(str(problem))
+    return "(not saved: " + "; ".join(problems) + ")"
+
+
+def _silence_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null so that the exit flush is quiet."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (module docstring)."""
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = _parser().parse_args(arguments)
+    except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
+        return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
+    try:
+        return int(args.handler(args))
+    except InputError as error:
+        print(f"spacebed: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("spacebed: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    except CompileError as error:
+        print(f"spacebed: internal error: compiling the dynamics kernels failed: {error}"
+              + (f" (command: {error.command})" if error.command else "")
+              + f"; traceback in {_save_traceback(error, arguments)}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as error:
+        summary = str(error).strip().splitlines()[0][:300] if str(error).strip() else "(no message)"
+        print(f"spacebed: internal error: {type(error).__name__}: {summary}; traceback in "
+              f"{_save_traceback(error, arguments)}", file=sys.stderr)
+        return EXIT_INTERNAL
