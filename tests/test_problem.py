@@ -27,6 +27,7 @@ from planner.problem import (
     load_scenario,
     resolve_targets,
     robot_arms,
+    scenario_from_resolved,
 )
 
 IK_POSITION_TOL_M = 1e-6
@@ -365,3 +366,15 @@ def test_an_error_names_set_for_an_overridden_key_and_the_file_otherwise(tmp_pat
     with pytest.raises(ScenarioError) as file_info:
         load_scenario(path, ["limits.torque_scale=0.5"])
     assert (file_info.value.file, file_info.value.key) == (str(path), "knots")
+
+
+def test_the_rig_s_tension_servo_keys_set_the_rig_model_and_round_trip() -> None:
+    """What `spacebed identify` fits goes into a scenario's [rig]: the rig model the planner and
+    the verification use, written back into report.json, range-checked by name."""
+    scenario = load_scenario("two-link-point-to-point", ["rig.pulley_friction_N=1.3", "rig.sensor_bias_N=-0.2",
+                                                         "rig.effective_mass_kg=0.25"])
+    loop = scenario.rig_params().tension_loop
+    assert (loop.pulley_friction_N, loop.sensor_bias_N, loop.effective_mass_kg) == (1.3, -0.2, 0.25)
+    assert scenario_from_resolved(scenario.to_dict(), "report.json") == scenario
+    with pytest.raises(ScenarioError, match=r"rig.friction_compensation = 1.5: out of range"):
+        load_scenario("two-link-point-to-point", ["rig.friction_compensation=1.5"])

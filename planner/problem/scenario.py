@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from dynamics.params import RigParams, WireParams, kgf_to_newton
+from dynamics.params import RigParams, TensionLoopParams, WireParams, kgf_to_newton
 from dynamics.robot import RobotModel, fixed_base_robot, load_urdf, single_arm, space_robot, two_link_arm
 
 BUILTIN_ROBOTS = ("dual-arm", "single-arm", "two-link")
@@ -20,6 +20,10 @@ BASE_MODES = ("free-floating", "fixed")
 FIXED_ONLY_ROBOTS = ("single-arm", "two-link")
 TWO_LINK_ARM = "arm"
 """Arm name of a robot whose end-effector frame has no arm prefix (the 2-link arm)."""
+
+TENSION_LOOP_KEYS = ("pulley_friction_N", "friction_compensation", "friction_velocity_m_s", "effective_mass_kg",
+                     "sensor_bias_N")
+"""The tension servos' values a scenario's ``[rig]`` may set."""
 
 MINIMUM_TIME = "min"
 """The ``duration`` of a minimum-time scenario."""
@@ -142,6 +146,8 @@ class Scenario:
       evenly spaced in time, the last one the goal; empty when a goal is given.
     - weights, limits: see their classes; suspension_height_m: H_s in m.
     - rig_uncertainty: the rig's declared uncertainty (:class:`RigUncertainty`).
+    - tension_loop: the tension servos' model (``[rig]`` pulley friction, its compensation and
+      smoothing speed, effective mass, sensor bias; e.g. as ``spacebed identify`` fitted them).
     - overrides: the ``KEY=VALUE`` overrides applied, in order.
     """
 
@@ -160,6 +166,7 @@ class Scenario:
     limits: Limits = field(default_factory=Limits)
     suspension_height_m: float = RigParams().suspension_height_m
     rig_uncertainty: RigUncertainty = field(default_factory=RigUncertainty)
+    tension_loop: TensionLoopParams = field(default_factory=TensionLoopParams)
     overrides: tuple[str, ...] = ()
 
     @property
@@ -178,7 +185,7 @@ class Scenario:
 
     def rig_params(self) -> RigParams:
         """The default rig with the scenario's suspension height and tension margin."""
-        return RigParams(suspension_height_m=self.suspension_height_m,
+        return RigParams(suspension_height_m=self.suspension_height_m, tension_loop=self.tension_loop,
                          wires=WireParams(taut_margin_N=self.limits.tension_margin_N))
 
     def to_dict(self) -> dict[str, Any]:
@@ -203,6 +210,7 @@ class Scenario:
         content["weights"] = {f.name: getattr(self.weights, f.name) for f in fields(Weights)}
         content["limits"] = {f.name: getattr(self.limits, f.name) for f in fields(Limits)}
         content["rig"] = {"suspension_height_m": self.suspension_height_m,
+                          **{name: getattr(self.tension_loop, name) for name in TENSION_LOOP_KEYS},
                           "uncertainty": {f.name: getattr(self.rig_uncertainty, f.name)
                                           for f in fields(RigUncertainty)}}
         return content

@@ -11,11 +11,11 @@ the robot's torque limits.
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
-from dynamics.params import RigParams, WireParams
+from dynamics.params import RigParams, TensionLoopParams, WireParams
 from dynamics.robot import RobotModel
 from planner.problem.robots import RIG_EXTENT_M, highest_gimbal_m, read_robot, robot_model
 from planner.problem.scenario import (
@@ -53,7 +53,17 @@ from planner.problem.validate import (
 TOP_KEYS = ("description", "robot", "base", "duration", "knots", "start", "goal", "waypoints",
             "weights", "limits", "rig")
 GOAL_KEYS = ("joints", "position")
-RIG_KEYS = ("suspension_height_m", "uncertainty")
+TENSION_LOOP_RANGES = {
+    "pulley_friction_N": Range("N", 0.0, 50.0),
+    "friction_compensation": Range("fraction of the pulley friction compensated", 0.0, 1.0),
+    "friction_velocity_m_s": Range("m/s", 0.0, 1.0, low_open=True),
+    "effective_mass_kg": Range("kg", 0.0, 20.0),
+    "sensor_bias_N": Range("N", -20.0, 20.0),
+}
+"""The tension servos' keys of ``[rig]`` (common to every wire; what ``spacebed identify`` fits), in the
+order of :data:`planner.problem.scenario.TENSION_LOOP_KEYS`."""
+
+RIG_KEYS = ("suspension_height_m", "uncertainty", *TENSION_LOOP_RANGES)
 
 DEFAULT_DURATION_S = 4.0
 DEFAULT_KNOTS = 40
@@ -134,6 +144,12 @@ def _uncertainty(ctx: Context, value: object) -> RigUncertainty:
     section = table(ctx, "rig.uncertainty", value, tuple(UNCERTAINTY_RANGES))
     return RigUncertainty(**{name: number(ctx, f"rig.uncertainty.{name}", item, UNCERTAINTY_RANGES[name])
                              for name, item in section.items()})
+
+
+def _tension_loop(ctx: Context, value: object) -> TensionLoopParams:
+    section = table(ctx, "rig", value, RIG_KEYS)
+    return replace(TensionLoopParams(), **{name: number(ctx, f"rig.{name}", section[name], allowed)
+                                           for name, allowed in TENSION_LOOP_RANGES.items() if name in section})
 
 
 def _rig(ctx: Context, value: object, robot: RobotModel) -> float:
@@ -218,4 +234,5 @@ def build_scenario(raw: dict[str, Any], ctx: Context, name: str, source: Path | 
         weights=_weights(ctx, raw.get("weights", {})), limits=_limits(ctx, raw.get("limits", {}), robot),
         suspension_height_m=_rig(ctx, raw.get("rig", {}), robot),
         rig_uncertainty=_uncertainty(ctx, table(ctx, "rig", raw.get("rig", {}), RIG_KEYS).get("uncertainty", {})),
+        tension_loop=_tension_loop(ctx, raw.get("rig", {})),
         overrides=overrides)

@@ -125,7 +125,9 @@ def refined_setup(setup: Setup, fit: RigFit, fused: Fused) -> Setup:
                                  pulley_inertia_rel=relative(sd_mass, mass),
                                  tension_bias_N=min(MAX_BIAS_UNCERTAINTY_N, UNCERTAINTY_SD * sd_bias),
                                  servo_bandwidth_rel=setup.scenario.rig_uncertainty.servo_bandwidth_rel)
-    return replace(setup, rig=fitted.rig(setup.rig), scenario=replace(setup.scenario, rig_uncertainty=uncertainty))
+    rig = fitted.rig(setup.rig)
+    scenario = replace(setup.scenario, rig_uncertainty=uncertainty, tension_loop=rig.tension_loop)
+    return replace(setup, rig=rig, scenario=scenario)
 
 
 def trial_entry(run: TrialRun, log: TrialLog, fit: RigFit, fused: Fused,
