@@ -14,6 +14,12 @@ pitch (rotation about +y) lowers the link.  The DD torque and speed limits are i
 the URDF ``<limit>`` tags and therefore in ``model.effortLimit`` and
 ``model.velocityLimit``.
 
+Geometry (``<collision>`` and ``<visual>``, the same shapes): a capsule around each arm
+link (J2→J3, J3→J5, and link 3 from its counterbalance to the tip, radius
+``ArmParams.collision_radii_m``), written as a cylinder with a sphere of its radius at
+each end because URDF has no capsule; the base is its inertia box.  A user's URDF keeps
+its own geometry; :meth:`RobotModel.collision_geometry` loads either with Pinocchio.
+
 Models: :func:`space_robot` (free-flyer base, DESIGN.md (a)), :func:`fixed_base_robot`
 (b), :func:`single_arm` (c), :func:`two_link_arm` (d, the paper's Fig. 8).
 """
@@ -46,6 +52,8 @@ class RobotModel:
     - ee_frames: end-effector frames per arm.
     - floating: True if the first joint is a free-flyer.
     - urdf: the URDF text it was built from.
+    - urdf_folder: the folder of the URDF file, where its meshes are looked for; None for
+      URDF text (meshes then need absolute paths).
     """
 
     model: pin.Model
@@ -54,6 +62,7 @@ class RobotModel:
     ee_frames: tuple[str, ...]
     floating: bool
     urdf: str
+    urdf_folder: Path | None = None
 
     @property
     def arm_v_indices(self) -> np.ndarray:
@@ -82,6 +91,16 @@ class RobotModel:
         model = self.model.copy()
         model.gravity = pin.Motion(np.array([0.0, 0.0, 0.0 - float(gravity_m_s2)]), np.zeros(3))
         return model
+
+    def collision_geometry(self) -> pin.GeometryModel:
+        """The URDF's ``<collision>`` shapes as a ``pinocchio.GeometryModel`` (one object per
+        element, placed in its link's frame); raises ValueError if a mesh cannot be loaded."""
+        folders = [] if self.urdf_folder is None else [str(self.urdf_folder)]
+        try:
+            return pin.buildGeomFromUrdfString(self.model, self.urdf, pin.GeometryType.COLLISION,
+                                               package_dirs=folders)
+        except (RuntimeError, ValueError) as error:
+            raise ValueError(f"the URDF's collision geometry could not be loaded: {error}") from error
 
     def neutral(self) -> np.ndarray:
         """Neutral configuration (identity base pose, zero joint angles), shape (nq,)."""
@@ -140,9 +159,41 @@ def _total(parts: Iterable[pin.Inertia]) -> pin.Inertia:
     return sum(parts, pin.Inertia.Zero())
 
 
-def _link(name: str, inertia: pin.Inertia | None = None) -> str:
+def _link(name: str, inertia: pin.Inertia | None = None, shapes: Sequence[str] = ()) -> str:
+    """A URDF link with its inertia (if it has mass) and ``shapes``, each as collision and as visual."""
     body = _inertial_xml(inertia) if inertia is not None and inertia.mass > 0.0 else ""
-    return f'<link name="{name}">{body}</link>'
+    geometry = "".join(f"<{kind}>{shape}</{kind}>" for kind in ("collision", "visual") for shape in shapes)
+    return f'<link name="{name}">{body}{geometry}</link>'
+
+
+def _origin_xml(xyz: Sequence[float], rpy: str = "0 0 0") -> str:
+    return f'<origin xyz="{xyz[0]:.17g} {xyz[1]:.17g} {xyz[2]:.17g}" rpy="{rpy}"/>'
+
+
+_Z_TO_X_RPY = f"0 {np.pi / 2:.17g} 0"
+"""Roll-pitch-yaw turning a URDF cylinder's axis (z) onto +x."""
+
+
+def capsule_along_x(start_m: float, end_m: float, radius_m: float) -> list[str]:
+    """URDF shapes of a capsule of ``radius_m`` around the link's x axis from ``start_m`` to
+    ``end_m`` (m): a cylinder and a sphere of its radius at each end."""
+    middle, length = (start_m + end_m) / 2.0, end_m - start_m
+    cylinder = (f'{_origin_xml((middle, 0.0, 0.0), _Z_TO_X_RPY)}'
+                f'<geometry><cylinder radius="{radius_m:.17g}" length="{length:.17g}"/></geometry>')
+    spheres = [f'{_origin_xml((x, 0.0, 0.0))}<geometry><sphere radius="{radius_m:.17g}"/></geometry>'
+               for x in (start_m, end_m)]
+    return [cylinder, *spheres]
+
+
+def _box_shape(size: Sequence[float], at: Sequence[float]) -> str:
+    return f'{_origin_xml(at)}<geometry><box size="{size[0]:.17g} {size[1]:.17g} {size[2]:.17g}"/></geometry>'
+
+
+def arm_link_capsules(arm: ArmParams) -> dict[str, tuple[float, float, float]]:
+    """The capsule of each arm link along its frame's x axis, (start m, end m, radius m), by body name."""
+    l1, l2, l3 = arm.link_lengths_m
+    r1, r2, r3 = arm.collision_radii_m
+    return {"link1": (0.0, l1, r1), "link2": (0.0, l2, r2), "link3": (-arm.counterbalance_offset_m, l3, r3)}
 
 
 def _joint(name: str, kind: str, parent: str, child: str, xyz: Sequence[float],
@@ -176,6 +227,7 @@ def arm_link_inertias(arm: ArmParams) -> dict[str, pin.Inertia]:
 def _arm_urdf(arm: ArmParams, prefix: str, parent: str, shoulder: Sequence[float]) -> list[str]:
     l1, l2, l3 = arm.link_lengths_m
     inertias = arm_link_inertias(arm)
+    capsules = arm_link_capsules(arm)
     chain = [("J1", parent, "shoulder_yaw", shoulder), ("J2", "shoulder_yaw", "link1", (0, 0, 0)),
              ("J3", "link1", "link2", (l1, 0, 0)), ("J4", "link2", "wrist", (l2, 0, 0)),
              ("J5", "wrist", "link3", (0, 0, 0)), ("J6", "link3", "tool", (l3, 0, 0))]
@@ -184,7 +236,8 @@ def _arm_urdf(arm: ArmParams, prefix: str, parent: str, shoulder: Sequence[float
         parent_name = parent_link if parent_link == parent else f"{prefix}/{parent_link}"
         limit = (f'<limit lower="{arm.position_lower_rad[i]:.17g}" upper="{arm.position_upper_rad[i]:.17g}" '
                  f'effort="{arm.torque_limits_Nm[i]:.17g}" velocity="{arm.speed_limits_rad_s[i]:.17g}"/>')
-        parts.append(_link(f"{prefix}/{child}", inertias[child]))
+        shapes = capsule_along_x(*capsules[child]) if child in capsules else []
+        parts.append(_link(f"{prefix}/{child}", inertias[child], shapes))
         parts.append(_joint(f"{prefix}/{joint}", "revolute", parent_name, f"{prefix}/{child}", xyz,
                             _AXES[joint], limit))
     for frame, parent_link in (("gimbal_J3", "link2"), ("gimbal_J5", "wrist"), ("ee", "tool")):
@@ -201,7 +254,7 @@ def dual_arm_urdf(params: RobotParams = RobotParams(), arms: Sequence[str] = ARM
     unknown = [a for a in arms if a not in shoulders]
     if unknown:
         raise ValueError(f"arms = {list(arms)!r}: unknown arm {unknown[0]!r}; allowed: left, right")
-    parts = [_link("base", _box(base.mass_kg, base.size_m, base.com_m))]
+    parts = [_link("base", _box(base.mass_kg, base.size_m, base.com_m), [_box_shape(base.size_m, base.com_m)])]
     for arm in arms:
         parts.extend(_arm_urdf(params.arm, arm, "base", shoulders[arm]))
     return '<?xml version="1.0"?>\n<robot name="spacebed_dual_arm">\n  ' + "\n  ".join(parts) + "\n</robot>\n"
@@ -244,7 +297,7 @@ def load_urdf(urdf: str | Path, floating: bool) -> RobotModel:
     ``floating`` adds a free-flyer root joint (the space robot).  Raises
     FrameNotFoundError if a gimbal or end-effector frame is missing.
     """
-    text = Path(urdf).read_text() if isinstance(urdf, Path) else urdf
+    text = urdf.read_text() if isinstance(urdf, Path) else urdf
     try:
         model = (pin.buildModelFromXML(text, pin.JointModelFreeFlyer()) if floating
                  else pin.buildModelFromXML(text))
@@ -261,6 +314,7 @@ def load_urdf(urdf: str | Path, floating: bool) -> RobotModel:
         ee_frames=tuple(f"{a}/ee" for a in arms),
         floating=floating,
         urdf=text,
+        urdf_folder=urdf.resolve().parent if isinstance(urdf, Path) else None,
     )
     for name in robot.gimbal_frames + robot.ee_frames + robot.arm_joint_names:
         robot.frame_id(name)

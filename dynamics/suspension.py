@@ -7,11 +7,13 @@ Each suspension arm is a planar R-P-R-P chain in the horizontal plane z = H_s
 Frames.  The paper's suspension frame Σs has the horizontal coordinates (Y, Z).
 A Σs point (Y, Z) lies in the world frame W (z up, gravity -z) at
 
-    (x, y) = (mount.x_m, mount.y_m) + Rz(mount.yaw_rad) · (Y, Z),   z = H_s,
+    (x, y) = (mount.x_m, mount.y_m) + Rz(mount.yaw_rad) · (±Y, Z),   z = H_s,
 
-with Rz(ψ) = [[cos ψ, -sin ψ], [sin ψ, cos ψ]].  This is the only Σs → W map of
-the package.  With the default yaw -π/2, Σs +Z is W +x, so at φ_L1 = 0 the
-suspension arm points along W +x; a positive joint angle turns about W +z.
+with Rz(ψ) = [[cos ψ, -sin ψ], [sin ψ, cos ψ]] and -Y for a mirrored mount (a
+left-handed Σs: the mirror image of the arm about Σs's Z axis, so equal joint values
+give mirrored suspension points).  This is the only Σs → W map of the package.  With
+the default yaw -π/2, Σs +Z is W +x, so at φ_L1 = 0 the suspension arm points along
+W +x; a positive joint angle turns about W +z (about W -z on a mirrored mount).
 
 Geometry in Σs, with the prismatic direction e(φ) = (-sin φ, cos φ) and the lateral
 offset direction n(φ) = (-cos φ, -sin φ):
@@ -148,9 +150,15 @@ class SuspensionArm:
 
     # --- frames -----------------------------------------------------------------
 
+    @property
+    def _side(self) -> float:
+        """-1 on a mirrored mount (Σs's Y reflected), else +1."""
+        return -1.0 if self.mount.mirrored else 1.0
+
     def _rotation(self) -> np.ndarray:
+        """The linear part of the Σs → W map, Rz(yaw)·diag(side, 1)."""
         c, s = math.cos(self.mount.yaw_rad), math.sin(self.mount.yaw_rad)
-        return np.array([[c, -s], [s, c]])
+        return np.array([[c * self._side, -s], [s * self._side, c]])
 
     def _sigma_to_world(self, yz: np.ndarray) -> np.ndarray:
         """Σs points (K, 2) in m → W points (K, 3) in m."""
@@ -161,7 +169,7 @@ class SuspensionArm:
         """W horizontal coordinates (m) → Σs (Y, Z) in m; NumPy or CasADi."""
         c, s = math.cos(self.mount.yaw_rad), math.sin(self.mount.yaw_rad)
         dx, dy = x - self.mount.x_m, y - self.mount.y_m
-        return c * dx + s * dy, -s * dx + c * dy
+        return self._side * (c * dx + s * dy), -s * dx + c * dy
 
     # --- model ------------------------------------------------------------------
 
@@ -171,23 +179,24 @@ class SuspensionArm:
         model.name = f"{self.name}_suspension_arm"
         model.gravity = pin.Motion(np.array([0.0, 0.0, -self.gravity_m_s2]), np.zeros(3))
         yaw = pin.SE3(pin.utils.rotate("z", self.mount.yaw_rad), self.origin_W)
-        joint_3 = pin.SE3(np.eye(3), np.array([p.c_sl4_m, p.delta_l_m, 0.0]))
+        side = self._side
+        joint_3 = pin.SE3(np.eye(3), np.array([side * p.c_sl4_m, p.delta_l_m, 0.0]))
         placements = (yaw, pin.SE3.Identity(), joint_3, pin.SE3.Identity())
-        joint_models = (pin.JointModelRZ(), pin.JointModelPY(), pin.JointModelRZ(),
-                        pin.JointModelPY())
+        turn = pin.JointModelRevoluteUnaligned(0.0, 0.0, -1.0) if self.mount.mirrored else pin.JointModelRZ()
+        joint_models = (turn, pin.JointModelPY(), turn, pin.JointModelPY())
         parent = 0
         for i, (name, jm, placement) in enumerate(zip(self.joint_names, joint_models, placements)):
             parent = model.addJoint(parent, jm, placement, name,
                                     np.array([p.force_limits[i]]), np.array([p.speed_limits[i]]),
                                     np.array([p.lower[i]]), np.array([p.upper[i]]))
         m = p.beam_masses_kg
-        bodies = (_rod_inertia(m[0], p.beam_lengths_m[0]), _carriage_inertia(m[1], p.c_sl3_m),
-                  _rod_inertia(m[2], p.beam_lengths_m[1]), _carriage_inertia(m[3], p.c_sl5_m))
+        bodies = (_rod_inertia(m[0], p.beam_lengths_m[0]), _carriage_inertia(m[1], side * p.c_sl3_m),
+                  _rod_inertia(m[2], p.beam_lengths_m[1]), _carriage_inertia(m[3], side * p.c_sl5_m))
         for joint_id, inertia in enumerate(bodies, start=1):
             model.appendBodyToJoint(joint_id, inertia, pin.SE3.Identity())
         for frame_name, joint_id, lateral in zip(self.frame_names, (2, 4), (p.c_sl3_m, p.c_sl5_m)):
             model.addFrame(pin.Frame(frame_name, joint_id,
-                                     pin.SE3(np.eye(3), np.array([-lateral, 0.0, 0.0])),
+                                     pin.SE3(np.eye(3), np.array([-side * lateral, 0.0, 0.0])),
                                      pin.FrameType.OP_FRAME))
         return model
 

@@ -50,6 +50,9 @@ class Quantity(enum.Enum):
     GIMBAL_HEIGHT = ("gimbal_z", 0)             # gimbal height in W, m, (nw,)
     WIRE_INCLINATION = ("inclination", 1)       # wire angle from the vertical, rad, (nw,)
     WIRE_TENSION = ("tension", 2)               # wire tension, N, (nw,)
+    SELF_COLLISION = ("self_collision", 0)      # distance arm–arm, arm–base, m, (pairs,)
+    WIRE_INTERFERENCE = ("wire_interference", 0)        # distance wire–link, m, (pairs,)
+    SUSPENSION_COLLISION = ("suspension_collision", 0)  # distance beam–beam, beam–wire, m, (pairs,)
     RIG_TORQUE = ("tau_rig", 2)                 # DD torques the rig's motors apply (feed-forward), N·m, (n,)
     GROUND_JOINT_ERROR = ("ground_minus_space_q", 0)    # arm joints, ground run minus space run, rad, (n,)
     GROUND_EE_ERROR = ("ground_minus_space_ee", 0)      # end-effector distance, ground vs space, m, (n_ee,)
@@ -203,6 +206,16 @@ def _ee_fidelity(setup: Setup) -> Bounds:
     return np.array(-np.inf), np.array(setup.scenario.limits.fidelity_ee_m)
 
 
+def _collision_pairs(family: str) -> Callable[[Setup], list[str]]:
+    def labels(setup: Setup) -> list[str]:
+        return setup.collision.labels(family)
+    return labels
+
+
+def _clearance(setup: Setup) -> Bounds:
+    return np.array(setup.scenario.limits.clearance_m), np.array(np.inf)
+
+
 def _torque_planning(setup: Setup, lower: np.ndarray, upper: np.ndarray) -> Bounds:
     return TORQUE_ENVELOPE * lower, TORQUE_ENVELOPE * upper
 
@@ -229,6 +242,12 @@ LIMITS: tuple[Limit, ...] = (
     Limit("gimbal_below_suspension", "m", Quantity.GIMBAL_HEIGHT, _wires, _gimbal_height),
     Limit("wire_inclination", "rad", Quantity.WIRE_INCLINATION, _wires, _inclination),
     Limit("wire_tension", "N", Quantity.WIRE_TENSION, _wires, _tension, _tension_planning),
+    Limit("self_collision", "m", Quantity.SELF_COLLISION, _collision_pairs("self_collision"), _clearance,
+          stages=frozenset({Stage.VERIFY})),
+    Limit("wire_interference", "m", Quantity.WIRE_INTERFERENCE, _collision_pairs("wire_interference"), _clearance,
+          stages=frozenset({Stage.VERIFY})),
+    Limit("suspension_collision", "m", Quantity.SUSPENSION_COLLISION, _collision_pairs("suspension_collision"),
+          _clearance, stages=frozenset({Stage.VERIFY})),
     Limit("dd_torque_rig", "N·m", Quantity.RIG_TORQUE, _arm_joints, _symmetric(rig_torque_bound),
           stages=frozenset({Stage.VERIFY}), tightens=Quantity.ARM_TORQUE),
     Limit("ground_fidelity", "rad", Quantity.GROUND_JOINT_ERROR, _arm_joints, _joint_fidelity,
@@ -239,10 +258,12 @@ LIMITS: tuple[Limit, ...] = (
 """Every named limit, in report order."""
 
 
-def limits_for(stage: Stage) -> tuple[Limit, ...]:
+def limits_for(stage: Stage, setup: Setup | None = None) -> tuple[Limit, ...]:
     """The limits that apply at ``stage``, in table order (read at call time, so a limit
-    added to :data:`LIMITS` reaches every consumer)."""
-    return tuple(entry for entry in LIMITS if stage in entry.stages)
+    added to :data:`LIMITS` reaches every consumer); with ``setup``, only those with columns
+    there (a robot without collision pairs of a family has no such limit)."""
+    return tuple(entry for entry in LIMITS
+                 if stage in entry.stages and (setup is None or len(entry.labels(setup)) > 0))
 
 
 def limit(name: str) -> Limit:

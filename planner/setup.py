@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dynamics.geometry import CollisionModel, collision_model
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
@@ -29,6 +30,8 @@ class Setup:
     - arms: the suspension arms, one per manipulator arm, in wire order.
     - targets: start, goal and waypoint configurations (IK solved).
     - nominal_tensions_N: the constant gravity-cancelling tension of every wire, N, shape (nw,).
+    - collision: the capsule model of the robot, its wires and the suspension arms, with the
+      pairs of each collision family.
     """
 
     scenario: Scenario
@@ -37,6 +40,7 @@ class Setup:
     arms: tuple[SuspensionArm, ...]
     targets: ResolvedTargets
     nominal_tensions_N: np.ndarray
+    collision: CollisionModel
 
 
 def make_setup(scenario: Scenario) -> Setup:
@@ -44,8 +48,10 @@ def make_setup(scenario: Scenario) -> Setup:
     robot = scenario.robot_model()
     rig = scenario.rig_params()
     targets = resolve_targets(scenario, robot)
-    return Setup(scenario=scenario, robot=robot, rig=rig, arms=suspension_for(robot, rig), targets=targets,
-                 nominal_tensions_N=constant_tensions(robot, rig.gravity_m_s2).tensions_N)
+    arms = suspension_for(robot, rig)
+    return Setup(scenario=scenario, robot=robot, rig=rig, arms=arms, targets=targets,
+                 nominal_tensions_N=constant_tensions(robot, rig.gravity_m_s2).tensions_N,
+                 collision=collision_model(robot, arms, rig))
 
 
 def fine_times(plan: Plan) -> np.ndarray:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from dynamics.collision import CollisionScene
 from dynamics.outcome import Outcome, Status
 from dynamics.params import RigParams
 from dynamics.simulate import GroundResult, SimulationResult, TorqueSeries, simulate_ground, simulate_space
@@ -124,6 +125,22 @@ def ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def _collision_observations(setup: Setup, planned: Samples, fine: RigSchedule,
+                            ground: GroundResult) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
+    """The exact distances (coal) of each collision family along the plan (its rig schedule's
+    suspension arms) and along the ground run, (2K, pairs) m, where the robot has pairs."""
+    quantities = {"self_collision": Quantity.SELF_COLLISION, "wire_interference": Quantity.WIRE_INTERFERENCE,
+                  "suspension_collision": Quantity.SUSPENSION_COLLISION}
+    if not any(setup.collision.labels(family) for family in quantities):
+        return {}
+    scene = CollisionScene(setup.robot, setup.arms, setup.rig, setup.collision)
+    along_plan = scene.distances(planned.q, fine.suspension_q)
+    on_ground = scene.distances(ground.q, ground.suspension_q)
+    times = np.concatenate([fine.t, ground.t])
+    return {quantity: (np.vstack([along_plan[family][0], on_ground[family][0]]), times)
+            for family, quantity in quantities.items()}
+
+
 def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
                   ee_distance: np.ndarray) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
     """Each limited quantity on the 1 ms grid, as (values (K, columns), times (K,) s): what each
@@ -155,11 +172,12 @@ Misses = dict[str, tuple[np.ndarray, np.ndarray]]
 """Per limit, how far each column went below its lower and above its upper bound (≥ 0), in its unit."""
 
 
-def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
+def _limits(setup: Setup, planned: Samples, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
             ee_distance: np.ndarray) -> tuple[list[LimitReport], Misses]:
-    observed = _observations(setup, space, ground, fine, ee_distance)
+    observed = _observations(setup, space, ground, fine, ee_distance) | _collision_observations(setup, planned, fine,
+                                                                                                ground)
     reports, misses = [], {}
-    for entry in limits_for(Stage.VERIFY):
+    for entry in limits_for(Stage.VERIFY, setup):
         values, times = observed[entry.quantity]
         lower, upper = entry.bounds_of(setup)
         reports.append(worst_of(entry.name, entry.unit, values, lower, upper, entry.labels(setup), times))
@@ -207,7 +225,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         on_rig(_controlled(setup, planned, rig_series, tracking))
     ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
     ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
-    reports, misses = _limits(setup, space, ground, fine, ee_distance)
+    reports, misses = _limits(setup, planned, space, ground, fine, ee_distance)
     limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0

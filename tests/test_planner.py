@@ -18,6 +18,10 @@ PLAN_KEYS = {"t", "q", "v", "tau", "joint_names", "gimbal_xyz", "suspension_poin
 LIMITS = {"dd_torque", "joint_speed", "joint_position", "suspension_range", "suspension_speed",
           "suspension_acceleration", "suspension_force", "gimbal_below_suspension", "wire_inclination",
           "wire_tension", "dd_torque_rig", "ground_fidelity", "ground_fidelity_ee"}
+COLLISION_LIMITS = {"two-link-point-to-point": set(), "single-arm-reach": {"self_collision", "wire_interference"},
+                    "dual-arm-reach": {"self_collision", "wire_interference", "suspension_collision"},
+                    "dual-arm-min-time": {"self_collision", "wire_interference", "suspension_collision"}}
+"""The collision families with pairs on each built-in's robot (the 2-link arm has none)."""
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +44,7 @@ def test_every_builtin_plans_and_every_limit_holds_on_the_1ms_grid(runs, name):
     code, folder = runs[name]
     report = json.loads((folder / "report.json").read_text())
     assert code == 0 and report["status"] == "ok"
-    assert set(report["limits"]) == LIMITS
+    assert set(report["limits"]) == LIMITS | COLLISION_LIMITS[name]
     for limit in report["limits"].values():
         assert limit["ok"] and limit["margin"] >= 0.0
     fidelity = report["fidelity"]

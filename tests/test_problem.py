@@ -34,7 +34,7 @@ IK_POSITION_TOL_M = 1e-6
 BOUND_TOL_RAD = 1e-12
 START_TOL_RAD = 1e-9
 
-BUILTINS = ("dual-arm-reach", "dual-arm-min-time", "single-arm-reach", "two-link-point-to-point")
+BUILTINS = ("dual-arm-reach", "dual-arm-min-time", "dual-arm-cross", "single-arm-reach", "two-link-point-to-point")
 DUAL_ARM_FILE = str(BUILTIN_DIR / "dual-arm-reach.toml")
 UNFOLLOWABLE_ARM_Q = "[0.0, 0.5, 2.0, 0.0, 0.0, 0.0]"
 """Elbow folded back under the shoulder: J5 lies behind J3, so φ_L2 leaves its range."""
@@ -220,7 +220,7 @@ def test_to_dict_round_trips_through_json(name: str) -> None:
     assert content["duration"] == "min" and content["overrides"] == ["duration=min"]
     assert set(content["weights"]) == {"effort", "base_attitude", "smoothness"}
     assert set(content["limits"]) == {"torque_scale", "speed_scale", "gravity_margin_Nm",
-                                      "inclination_rad", "tension_margin_N", "fidelity_rad", "fidelity_ee_m"}
+                                      "inclination_rad", "tension_margin_N", "fidelity_rad", "fidelity_ee_m", "clearance_m"}
     assert set(content["rig"]["uncertainty"]) == {"friction_rel", "pulley_inertia_rel", "tension_bias_N",
                                                   "servo_bandwidth_rel"}
 

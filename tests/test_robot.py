@@ -1,5 +1,6 @@
-"""The Pinocchio models: masses, lengths, counterbalance, URDF round trip, DD limits in 1 g."""
+"""The Pinocchio models: masses, lengths, counterbalance, URDF round trip and geometry, DD limits in 1 g."""
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -176,3 +177,39 @@ def test_link_and_base_inertias_are_those_of_their_solid_shapes():
     np.testing.assert_allclose(base.lever, base_params.com_m, atol=COM_TOL_M)
     np.testing.assert_allclose(base.inertia, np.diag([y * y + z * z, x * x + z * z, x * x + y * y])
                                * base_params.mass_kg / 12.0, atol=INERTIA_TOL_KG_M2)
+
+
+@pytest.mark.parametrize("kind", [pin.GeometryType.COLLISION, pin.GeometryType.VISUAL])
+def test_the_urdf_has_a_capsule_per_link_and_the_base_box_as_geometry(kind: pin.GeometryType) -> None:
+    robot = space_robot()
+    arm, base = ArmParams(), RobotParams().base
+    geometry = pin.buildGeomFromUrdfString(robot.model, robot.urdf, kind)
+    by_link: dict[str, list[pin.GeometryObject]] = {}
+    for obj in geometry.geometryObjects:
+        by_link.setdefault(robot.model.frames[obj.parentFrame].name, []).append(obj)
+    l1, l2, l3 = arm.link_lengths_m
+    expected = {"link1": (0.0, l1), "link2": (0.0, l2), "link3": (-arm.counterbalance_offset_m, l3)}
+    assert set(by_link) == {"base"} | {f"{side}/{link}" for side in ("left", "right") for link in expected}
+    for side in ("left", "right"):
+        for (link, ends), radius in zip(expected.items(), arm.collision_radii_m):
+            objects = by_link[f"{side}/{link}"]
+            cylinders = [o for o in objects if isinstance(o.geometry, coal.Cylinder)]
+            spheres = [o for o in objects if isinstance(o.geometry, coal.Sphere)]
+            assert len(cylinders) == 1 and len(spheres) == 2
+            cylinder = cylinders[0]
+            tips = [cylinder.placement.act(np.array([0.0, 0.0, s * cylinder.geometry.halfLength])) for s in (-1, 1)]
+            np.testing.assert_allclose(sorted(tips, key=lambda p: p[0]), [[x, 0.0, 0.0] for x in ends], atol=1e-15)
+            np.testing.assert_allclose(sorted(o.placement.translation[0] for o in spheres), ends, atol=0.0)
+            assert {cylinder.geometry.radius} | {o.geometry.radius for o in spheres} == {radius}
+    (box,) = by_link["base"]
+    np.testing.assert_array_equal(box.geometry.halfSide, np.array(base.size_m) / 2)
+    np.testing.assert_array_equal(box.placement.translation, base.com_m)
+
+
+def test_a_urdf_file_keeps_its_folder_for_meshes(tmp_path):
+    path = tmp_path / "robot.urdf"
+    path.write_text(dual_arm_urdf())
+    robot = load_urdf(path, floating=False)
+    assert robot.urdf_folder == tmp_path
+    assert len(robot.collision_geometry().geometryObjects) == 1 + 2 * 3 * 3
+    assert load_urdf(dual_arm_urdf(), floating=False).urdf_folder is None

@@ -32,15 +32,19 @@ class WireParams:
       below 15 kg, i.e. 0..147.1 N.
     - taut_margin_N: margin kept from both ends of the sensor range in N, so
       that a wire stays taut and its sensor linear; assumed 0.5 kgf.
+    - radius_m: radius in m of a wire's collision capsule (suspension point to gimbal);
+      assumed 2 mm (a 4 mm steel wire rope).
     """
 
     sensor_min_N: float = 0.0
     sensor_max_N: float = kgf_to_newton(15.0)
     taut_margin_N: float = kgf_to_newton(0.5)
+    radius_m: float = 0.002
 
     def __post_init__(self) -> None:
         check_finite(self)
         check_non_negative(self, "sensor_min_N", "taut_margin_N")
+        check_positive(self, "radius_m")
         if self.sensor_max_N - self.sensor_min_N <= 2.0 * self.taut_margin_N:
             fail(self, "sensor_max_N", self.sensor_max_N,
                   f"must exceed sensor_min_N + 2·taut_margin_N = "
@@ -135,7 +139,11 @@ class SuspensionArmParams:
     - force_limits: actuator torque/force limits (N·m, N, N·m, N); assumed.
     - beam_masses_kg: masses of beam 1 (turning with φ_L1), carriage 1, beam 2
       (turning with φ_L2), carriage 2, in kg; assumed.
-    - beam_lengths_m: lengths of beams 1 and 2 for their inertias in m; assumed.
+    - beam_lengths_m: lengths of beams 1 and 2 in m, for their inertias and their collision
+      capsules (beam 1 from the axis of φ_L1 along the first prismatic axis, beam 2 from the
+      axis of φ_L2 along the second); assumed.
+    - beam_radii_m: radii in m of the collision capsules of beams 1 and 2; assumed 3 cm
+      (a 5 cm beam section with its fixings).
     - servo_bandwidth_hz: position-loop bandwidth of each joint servo in Hz; assumed.
     - servo_damping_ratio: damping ratio of each joint servo (-); assumed.
     """
@@ -153,6 +161,7 @@ class SuspensionArmParams:
     force_limits: tuple[float, ...] = (60.0, 150.0, 30.0, 100.0)
     beam_masses_kg: tuple[float, ...] = (6.0, 2.0, 3.0, 1.5)
     beam_lengths_m: tuple[float, ...] = (1.6, 1.2)
+    beam_radii_m: tuple[float, ...] = (0.03, 0.03)
     servo_bandwidth_hz: tuple[float, ...] = (8.0, 8.0, 8.0, 8.0)
     servo_damping_ratio: float = 0.9
 
@@ -161,12 +170,13 @@ class SuspensionArmParams:
                      "beam_masses_kg", "servo_bandwidth_hz"):
             as_float_tuples(self, name)
             check_length(self, name, N_SUSPENSION_JOINTS)
-        as_float_tuples(self, "beam_lengths_m")
+        as_float_tuples(self, "beam_lengths_m", "beam_radii_m")
         check_length(self, "beam_lengths_m", 2)
+        check_length(self, "beam_radii_m", 2)
         check_finite(self)
         check_non_negative(self, "c_sl3_m", "c_sl5_m", "delta_l_m")
         check_positive(self, "speed_limits", "acceleration_limits", "force_limits",
-                        "beam_masses_kg", "beam_lengths_m", "servo_bandwidth_hz",
+                        "beam_masses_kg", "beam_lengths_m", "beam_radii_m", "servo_bandwidth_hz",
                         "servo_damping_ratio")
         check_below(self, "lower", "upper")
         for i in (1, 3):
@@ -185,17 +195,23 @@ class SuspensionMount:
     """Placement of a suspension frame Σs in the horizontal plane of W.
 
     Σs's (Y, Z) plane is W's horizontal plane at the suspension height; a point
-    (Y, Z) of Σs is at ``(x, y) + Rz(yaw)·(Y, Z)`` in W (see dynamics.suspension).
+    (Y, Z) of Σs is at ``(x, y) + Rz(yaw)·(Y, Z)`` in W, or at ``(x, y) + Rz(yaw)·(-Y, Z)``
+    for a mirrored mount (see dynamics.suspension).
 
     Fields:
     - x_m, y_m: origin of Σs in W in m; assumed above and behind the shoulder.
     - yaw_rad: rotation of Σs about the vertical in rad; assumed -π/2 so that
       at φ_L1 = 0 the suspension arm points along the manipulator arm (W +x).
+    - mirrored: True for a left-handed Σs: the suspension arm is the mirror image, about
+      Σs's Z axis, of the arm on an unmirrored mount (its lateral offsets C_sL2..C_sL5 on the
+      other side, a positive joint angle turning about W -z), and the same joint values
+      give mirrored suspension points; assumed for the right arm (see RigParams).
     """
 
     x_m: float
     y_m: float
     yaw_rad: float = -math.pi / 2.0
+    mirrored: bool = False
 
     def __post_init__(self) -> None:
         check_finite(self)
@@ -212,9 +228,14 @@ class RigParams:
       in m; assumed (DESIGN.md §1: 2.5 m).
     - wires, tension_loop, suspension_arm: see their classes.
     - mount_left, mount_right: placement of each suspension frame in W; assumed
-      0.45 m behind the shoulder points so that φ_L1 stays near 0.
+      0.45 m behind the shoulder points so that φ_L1 stays near 0, and a mirrored pair
+      about W's x-z plane like the manipulator arms (the right mount mirrored), so that
+      mirrored arm motions give mirrored suspension motions with equal joint values.
     - gimbal_clearance_m: least height of a suspension point above its gimbal in m;
       assumed (wire, gimbal and sensor need 0.10 m).
+    - clearance_m: least distance in m a plan keeps between bodies that must not touch
+      (the arms, the base, the wires, the suspension beams; dynamics.collision); assumed
+      5 cm (covers and cable runs on the links, the wires' sway).
     """
 
     gravity_m_s2: float = STANDARD_GRAVITY
@@ -224,10 +245,11 @@ class RigParams:
     tension_loop: TensionLoopParams = field(default_factory=TensionLoopParams)
     suspension_arm: SuspensionArmParams = field(default_factory=SuspensionArmParams)
     mount_left: SuspensionMount = field(default_factory=lambda: SuspensionMount(0.0, 0.3))
-    mount_right: SuspensionMount = field(default_factory=lambda: SuspensionMount(0.0, -0.3))
+    mount_right: SuspensionMount = field(default_factory=lambda: SuspensionMount(0.0, -0.3, mirrored=True))
     gimbal_clearance_m: float = 0.10
+    clearance_m: float = 0.05
 
     def __post_init__(self) -> None:
         check_finite(self)
         check_positive(self, "gravity_m_s2", "sample_period_s", "suspension_height_m")
-        check_non_negative(self, "gimbal_clearance_m")
+        check_non_negative(self, "gimbal_clearance_m", "clearance_m")

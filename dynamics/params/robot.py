@@ -45,6 +45,9 @@ class ArmParams:
       mass lies exactly on J5 (paper Sec. III.A, Fig. 4).
     - link_radius_m: rod radius for the link inertias in m; assumed.
     - motor_radius_m: radius of a motor (solid sphere) for its inertia in m; assumed.
+    - collision_radii_m: radius in m of the capsule around links 1..3 (collision and visual
+      geometry: J2→J3, J3→J5, and link 3 from its counterbalance to the tip); assumed
+      equal to the motor radius, so the capsules' end caps cover the DD motors at the joints.
     - torque_limits_Nm: DD peak torque per joint in N·m; assumed so that the
       arm cannot hold itself in 1 g (J2 and J3 saturate) but moves freely in 0 g.
     - speed_limits_rad_s: DD speed limit per joint in rad/s; assumed.
@@ -64,19 +67,21 @@ class ArmParams:
     speed_limits_rad_s: tuple[float, ...] = (2.0, 2.0, 2.0, 3.0, 3.0, 3.0)
     position_lower_rad: tuple[float, ...] = (-2.96, -1.57, -2.6, -2.96, -2.0, -2.96)
     position_upper_rad: tuple[float, ...] = (2.96, 1.57, 2.6, 2.96, 2.0, 2.96)
+    collision_radii_m: tuple[float, ...] = (0.06, 0.06, 0.06)
 
     def __post_init__(self) -> None:
         as_float_tuples(self, "link_lengths_m", "motor_masses_kg", "link_masses_kg", "torque_limits_Nm",
-                        "speed_limits_rad_s", "position_lower_rad", "position_upper_rad")
+                        "speed_limits_rad_s", "position_lower_rad", "position_upper_rad", "collision_radii_m")
         check_finite(self)
         check_length(self, "link_lengths_m", 3)
         check_length(self, "link_masses_kg", 3)
+        check_length(self, "collision_radii_m", 3)
         for name in ("motor_masses_kg", "torque_limits_Nm", "speed_limits_rad_s",
                      "position_lower_rad", "position_upper_rad"):
             check_length(self, name, N_ARM_JOINTS)
         check_positive(self, "link_lengths_m", "length_m", "mass_kg", "link_radius_m",
                         "motor_radius_m", "counterbalance_offset_m", "torque_limits_Nm",
-                        "speed_limits_rad_s")
+                        "speed_limits_rad_s", "collision_radii_m")
         check_non_negative(self, "motor_masses_kg", "link_masses_kg", "tool_mass_kg")
         if abs(sum(self.link_lengths_m) - self.length_m) > 1e-9:
             fail(self, "link_lengths_m", self.link_lengths_m,
@@ -128,8 +133,9 @@ class BaseParams:
     Fields:
     - mass_kg: base mass in kg; assumed (the paper gives none): a satellite
       mock-up several times heavier than both arms.
-    - size_m: box dimensions (x, y, z) in m for the inertia; assumed.
-    - com_m: centre of mass in B, in m; assumed at the box centre.
+    - size_m: box dimensions (x, y, z) in m for the inertia and for the collision and
+      visual box; assumed.
+    - com_m: centre of mass in B, in m, and the centre of that box; assumed at the box centre.
     - shoulder_left_m, shoulder_right_m: shoulder points (J1 ∩ J2) in B, in m;
       assumed, arms mirrored about the x-z plane.
     """

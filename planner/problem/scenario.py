@@ -64,6 +64,8 @@ class Limits:
     - fidelity_rad: largest arm-joint difference in rad of the ground replay from the space
       replay (``ground_fidelity``); the paper's experiment differed from its simulation by 0.06 rad.
     - fidelity_ee_m: largest end-effector distance in m of the ground replay from the space replay.
+    - clearance_m: least distance in m between any two bodies of a collision family (arms, base,
+      wires, suspension arms).
     """
 
     torque_scale: float = 1.0
@@ -73,6 +75,7 @@ class Limits:
     tension_margin_N: float = kgf_to_newton(0.5)
     fidelity_rad: float = 0.006
     fidelity_ee_m: float = 0.001
+    clearance_m: float = RigParams().clearance_m
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,7 @@ LIMIT_RANGES = {
                               high_open=True),
     "fidelity_rad": Range("rad", 0.0, 1.0, low_open=True),
     "fidelity_ee_m": Range("m", 0.0, 1.0, low_open=True),
+    "clearance_m": Range("m", 0.0, 1.0),
 }
 """Allowed ranges of the limits; ``gravity_margin_Nm``'s follows from the robot (:func:`_limits`)."""
 
