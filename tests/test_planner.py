@@ -93,7 +93,8 @@ def test_the_dual_arm_plan_keeps_the_base_attitude_drift_it_reports(runs):
     assert fidelity["base_attitude_drift_rad"] > 1e-4  # the base really turns
     assert fidelity["base_attitude_drift_rad"] == pytest.approx(fidelity["planned_base_attitude_drift_rad"],
                                                                 abs=1e-5)
-    assert len(list((folder / "figures").glob("*.png"))) == 6
+    assert len(list((folder / "figures").glob("*.png"))) == 7   # six run plots and the 3-D snapshot
+    assert (folder / "view.html").stat().st_size > 0
 
 
 def test_verify_reruns_the_check_of_a_run_folder(runs, capsys):
