@@ -1,23 +1,25 @@
 """Run every benchmark, print a table each, write the results as JSON (``make bench``).
 
-``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|retiming] [--quick]``
+``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|retiming|crocoddyl] [--quick]``
 
-``--quick``: 2 s simulations and no empty-cache build (a smoke run, not for reporting).
+``--quick``: 2 s simulations, no empty-cache run and no Crocoddyl side by side (a smoke run, not
+for reporting).  ``crocoddyl`` makes its own venv (``runs/crocoddyl-venv``, or ``$CROC_VENV``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks import planning, retiming, simulation
-from benchmarks._common import machine
+from benchmarks import crocoddyl, planning, retiming, simulation
+from benchmarks._common import REPO, machine
 
-BENCHMARKS = ("simulation", "planning", "retiming")
+BENCHMARKS = ("simulation", "planning", "retiming", "crocoddyl")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="run only this benchmark (repeatable)")
     parser.add_argument("--quick", action="store_true", help="short smoke run (not for reporting)")
     args = parser.parse_args(argv)
-    chosen = args.only or list(BENCHMARKS)
+    chosen = args.only or [name for name in BENCHMARKS if not (args.quick and name == "crocoddyl")]
     info = machine()
     print(f"machine: {info['nproc']} CPU(s), {info['cpu_model']}; Python {info['python']}; "
           f"load {info['loadavg_1_5_15']}")
@@ -45,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
             elif name == "planning":
                 result = planning.run(fresh=None if args.quick else planning.TARGET_SCENARIO)
                 text = planning.table(result)
+            elif name == "crocoddyl":
+                result = crocoddyl.run(Path(os.environ.get("CROC_VENV", str(REPO / "runs" / "crocoddyl-venv"))), 5,
+                                       "20,100", REPO / "runs" / "crocoddyl.json")
+                text = crocoddyl.table(result)
             else:
                 result = retiming.run()
                 text = json.dumps(result, indent=2, default=str)

@@ -23,10 +23,11 @@ def ocp_settings(scenario: Scenario) -> OCPSettings:
                        weight_base_attitude=weights.base_attitude, weight_smoothness=weights.smoothness)
 
 
-def goal_of(setup: Setup) -> Goal:
+def goal_of(setup: Setup, knots: int | None = None) -> Goal:
     """End conditions: joint goals as joint equalities, position goals at the end effectors,
-    waypoints at evenly spaced knots."""
+    waypoints at evenly spaced knots of ``knots`` intervals (default the scenario's)."""
     scenario, robot = setup.scenario, setup.robot
+    knots = scenario.knots if knots is None else knots
     names = list(robot.arm_joint_names)
     joints: dict[int, float] = {}
     positions: dict[str, np.ndarray] = {}
@@ -40,7 +41,7 @@ def goal_of(setup: Setup) -> Goal:
                 index = names.index(joint)
                 joints[index] = float(goal_arm[index])
     count = len(setup.targets.waypoints_q)
-    waypoints = tuple((int(round((i + 1) * scenario.knots / (count + 1))), q[robot.arm_q_indices])
+    waypoints = tuple((int(round((i + 1) * knots / (count + 1))), q[robot.arm_q_indices])
                       for i, q in enumerate(setup.targets.waypoints_q))
     return Goal(joints=joints, positions=positions, waypoints=waypoints)
 
@@ -48,4 +49,4 @@ def goal_of(setup: Setup) -> Goal:
 def build_ocp(setup: Setup, settings: OCPSettings | None = None) -> OCP:
     """The scenario's OCP, built (not solved); ``settings`` default to :func:`ocp_settings`."""
     settings = ocp_settings(setup.scenario) if settings is None else settings
-    return OCP(ConstantAccelerationCollocation(setup, settings, goal_of(setup), setup.targets.goal_q))
+    return OCP(ConstantAccelerationCollocation(setup, settings, goal_of(setup, settings.knots), setup.targets.goal_q))

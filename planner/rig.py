@@ -8,7 +8,9 @@ with the vertical wire pulls.  The predicted tension is the nominal
 gravity-cancelling tension plus the tension servo's response to the planned
 pay-out (dynamics.tension_response.predicted_tension); the predicted
 inclination is the one a one-sample (10 ms) lag of the suspension point
-behind its gimbal would give.
+behind its gimbal would give.  The gimbal kinematics and the suspension arms'
+inverse dynamics are evaluated for all samples at once
+(:mod:`planner.motion_kernels`).
 """
 
 from __future__ import annotations
@@ -19,13 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.simulate import SuspensionSchedule
 from dynamics.suspension import SuspensionArm
 from dynamics.tension_response import predicted_tension
+from planner.motion_kernels import motion_kernel, suspension_kernel
 from planner.plan import Plan
 from planner.setup import Setup, fine_times
 from planner.trajectory import Samples, sample_plan
@@ -67,28 +69,13 @@ class RigSchedule:
         return SuspensionSchedule(t=self.t, q=self.suspension_q, v=self.suspension_v, a=self.suspension_a)
 
 
-def _gimbal_motion(robot: RobotModel, samples: Samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    model, data = robot.model, robot.model.createData()
-    frames = [robot.frame_id(f) for f in robot.gimbal_frames]
-    shape = (samples.t.size, len(frames), 3)
-    position, velocity, acceleration = np.empty(shape), np.empty(shape), np.empty(shape)
-    world = pin.LOCAL_WORLD_ALIGNED
-    for k in range(samples.t.size):
-        pin.forwardKinematics(model, data, samples.q[k], samples.v[k], samples.a[k])
-        for j, frame in enumerate(frames):
-            position[k, j] = pin.updateFramePlacement(model, data, frame).translation
-            velocity[k, j] = pin.getFrameVelocity(model, data, frame, world).linear
-            acceleration[k, j] = pin.getFrameClassicalAcceleration(model, data, frame, world).linear
-    return position, velocity, acceleration
-
-
 def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
                  nominal_N: np.ndarray) -> RigSchedule:
     """Rig series for the planned ``samples`` (a fine, uniform grid, e.g. 1 ms).
 
     Raises SuspensionReachError (a ValueError) if a suspension arm cannot follow.
     """
-    g, g_dot, _ = _gimbal_motion(robot, samples)
+    g, g_dot = motion_kernel(robot).gimbals(samples.q, samples.v)
     joints, rates = [], []
     for i, arm in enumerate(arms):
         pair, pair_dot = g[:, 2 * i:2 * i + 2], g_dot[:, 2 * i:2 * i + 2]
@@ -104,11 +91,10 @@ def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm,
     tension = predicted_tension(rig.tension_loop, nominal_N, samples.t, -g_dot[:, :, 2])
     force = np.empty_like(s)
     for i, arm in enumerate(arms):
-        for k in range(samples.t.size):
-            pull = np.zeros((2, 3))
-            pull[:, 2] = -tension[k, 2 * i:2 * i + 2]
-            cols = slice(4 * i, 4 * i + 4)
-            force[k, cols] = arm.inverse_dynamics(s[k, cols], s_dot[k, cols], s_ddot[k, cols], pull)
+        pulls = np.zeros((samples.t.size, 2, 3))
+        pulls[:, :, 2] = -tension[:, 2 * i:2 * i + 2]
+        cols = slice(4 * i, 4 * i + 4)
+        force[:, cols] = suspension_kernel(arm).efforts(s[:, cols], s_dot[:, cols], s_ddot[:, cols], pulls)
     horizontal_speed = np.linalg.norm(g_dot[:, :, :2], axis=-1)
     return RigSchedule(
         t=samples.t, gimbal_xyz=g, suspension_point_xyz=points, suspension_q=s, suspension_v=s_dot,

@@ -4,7 +4,9 @@ Between knots the arm joints move with the plan's constant accelerations
 (exact).  A free-floating base follows from zero momentum: its velocity is
 ``v_b = −M_bb⁻¹ M_bm v_m``, its acceleration comes from the base rows of the 0 g
 equations, and its pose is interpolated on SE(3) between the knots (the OCP
-integrates it with the trapezoid rule).
+integrates it with the trapezoid rule).  :func:`sample_plan` evaluates the compiled
+twin over all samples at once; :func:`zero_momentum_inverse_dynamics` is the same
+physics with Pinocchio, one sample at a time.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from dynamics.robot import RobotModel
+from planner.motion_kernels import motion_kernel
 from planner.plan import Plan
 
 
@@ -31,31 +34,31 @@ class Samples:
 
 
 def sample_plan(plan: Plan, robot: RobotModel, times: np.ndarray) -> Samples:
-    """The plan at ``times`` (s, inside [0, duration]); after the end the robot rests."""
-    model = robot.with_gravity(0.0)
-    data = model.createData()
+    """The plan at ``times`` (s, inside [0, duration]); after the end the robot rests.  All
+    samples at once (:class:`planner.motion_kernels.MotionKernel`)."""
     times = np.asarray(times, dtype=float)
     knots, n_int = plan.t_knots, plan.a_arm.shape[0]
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
-    q_out = np.empty((times.size, model.nq))
-    v_out = np.empty((times.size, model.nv))
-    a_out = np.empty((times.size, model.nv))
-    tau_out = np.empty((times.size, arm_v.size))
-    v_arm_knots = plan.v_knots[:, arm_v]
-    for i, t in enumerate(times):
-        k = int(np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n_int - 1))
-        dt = min(max(t - knots[k], 0.0), knots[k + 1] - knots[k])
-        resting = t > knots[-1]
-        a_arm = np.zeros(arm_v.size) if resting else plan.a_arm[k]
-        q = plan.q_knots[k].copy()
-        if robot.floating:
-            fraction = dt / (knots[k + 1] - knots[k])
-            q = pin.interpolate(model, plan.q_knots[k], plan.q_knots[k + 1], fraction)
-        q[arm_q] = plan.q_knots[k, arm_q] + v_arm_knots[k] * dt + 0.5 * plan.a_arm[k] * dt**2
-        v_arm = np.zeros(arm_v.size) if resting else v_arm_knots[k] + plan.a_arm[k] * dt
-        v, a, tau = zero_momentum_inverse_dynamics(robot, model, data, q, v_arm, a_arm)
-        q_out[i], v_out[i], a_out[i], tau_out[i] = q, v, a, tau
-    return Samples(t=times, q=q_out, v=v_out, a=a_out, tau=tau_out)
+    k = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, n_int - 1)
+    length = knots[k + 1] - knots[k]
+    dt = np.clip(times - knots[k], 0.0, length)
+    resting = times > knots[-1]
+    v0, a0, held = plan.v_knots[k][:, arm_v], plan.a_arm[k], dt[:, None]
+    q_start = plan.q_knots[k].copy()
+    q_start[:, arm_q] = plan.q_knots[k][:, arm_q] + v0 * held + 0.5 * a0 * held**2
+    v_arm = np.where(resting[:, None], 0.0, v0 + a0 * held)
+    a_arm = np.where(resting[:, None], 0.0, a0)
+    steps = _base_steps(robot, plan.q_knots, k, dt / length) if robot.floating else np.zeros((times.size, 6))
+    q, v, a, tau = motion_kernel(robot).sample(q_start, steps, v_arm, a_arm)
+    return Samples(t=times, q=q, v=v, a=a, tau=tau)
+
+
+def _base_steps(robot: RobotModel, q_knots: np.ndarray, k: np.ndarray, fraction: np.ndarray) -> np.ndarray:
+    """The free-flyer tangent steps (K, 6) ``fraction`` (K,) of the way from knot ``k`` (K,) to the
+    next: ``pinocchio.interpolate``'s, from ``pinocchio.difference`` of the knots."""
+    model = robot.model
+    steps = np.array([pin.difference(model, a, b)[:6] for a, b in zip(q_knots[:-1], q_knots[1:])])
+    return steps[k] * fraction[:, None]
 
 
 def zero_momentum_inverse_dynamics(robot: RobotModel, model: pin.Model, data: pin.Data, q: np.ndarray,

@@ -20,16 +20,20 @@ def single_arm():
     return _ocp("single-arm-reach")
 
 
-@pytest.mark.parametrize("name", ["single-arm-reach", "dual-arm-reach"])
-def test_assembled_derivatives_equal_central_differences(name):
+@pytest.mark.parametrize(("name", "screen_limits"), [("single-arm-reach", False), ("dual-arm-reach", False),
+                                                     ("dual-arm-reach", True)])
+def test_assembled_derivatives_equal_central_differences(name, screen_limits):
     """The stage-by-stage Jacobian, the objective gradient and the Lagrangian's gradient
-    (one reverse sweep per point) agree with central differences of the NLP itself."""
-    _, ocp = _ocp(name)
+    (one reverse sweep per point) agree with central differences of the NLP itself: the full
+    NLP (every limit imposed) and the screened one."""
+    _, ocp = _ocp(name, screen_limits=screen_limits)
     functions, p = ocp._derivatives, ocp.parameters
     rng = np.random.default_rng(7)
     x = ocp.x0 + 1e-3 * rng.standard_normal(ocp.x0.size)
     d = rng.standard_normal(x.size)
-    lam_g = rng.standard_normal(ocp.n_constraints)
+    rows = ocp.transcription.lbg.size
+    assert (rows == ocp.n_constraints) != screen_limits
+    lam_g = rng.standard_normal(rows)
     eps = 1e-6
 
     def nlp(point):
@@ -46,12 +50,12 @@ def test_assembled_derivatives_equal_central_differences(name):
     assert lagrangian == pytest.approx(expected, rel=1e-5)
 
 
-def test_the_hessian_is_stage_block_diagonal_and_symmetric(single_arm):
+def test_the_hessian_is_stage_block_diagonal_and_symmetric():
     """What fatrop needs: no curvature couples two stages."""
-    _, ocp = single_arm
+    _, ocp = _ocp("single-arm-reach", screen_limits=False)
     L = ocp.layout
     hessian = np.array(ocp._derivatives["nlp_hess_l"](ocp.x0, ocp.parameters, 1.0,
-                                                      np.ones(ocp.n_constraints))[1])
+                                                      np.ones(ocp.transcription.lbg.size))[1])
     np.testing.assert_allclose(hessian, hessian.T, atol=1e-12)
     stage = np.repeat(np.arange(L.knots + 1), [L.nw] * L.knots + [L.nx])
     rows, cols = np.nonzero(hessian)
@@ -87,7 +91,7 @@ def test_a_shifted_goal_is_re_solved_warm_without_rebuilding(single_arm):
 def test_a_solve_that_does_not_converge_is_never_feasible():
     """fatrop stopped after 2 iterations hands over to IPOPT, which also stops: the plan
     says so and is not reported as feasible."""
-    _, ocp = _ocp("single-arm-reach", max_iterations=2)
+    _, ocp = _ocp("single-arm-reach", max_iterations=2, screen_limits=False)
     plan = ocp.solve()
     assert not plan.feasible
     assert plan.solver.name == "fatrop, then ipopt"

@@ -6,8 +6,14 @@
 - The Hessian of the Lagrangian: Gauss-Newton (``2 JᵀJ`` of the least-squares objective:
   normalised torques, smoothness, attitude) plus the exact curvature of the end-effector
   goals.  The exact curvature of the base step is left out on purpose: with it, fatrop's
-  Hessian was indefinite (32 iterations cold and 16 warm, against 13 and 7).
-- The Lagrangian's gradient and the objective's gradient: one reverse sweep per point.
+  Hessian was indefinite (32 iterations cold and 16 warm, against 13 and 7).  Its stage
+  blocks come from one compiled per-model stage function mapped over the stages
+  (:func:`planner.ocp.kernels._gauss_newton_stage`), so neither its graph nor its cost
+  grows per stage beyond the kernels (20 knots: 2.6 ms a call against 4.1 ms assembled
+  stage by stage, which also built in O(N) graph nodes a stage).
+- The Lagrangian's gradient and the objective's gradient: one reverse sweep per point (the
+  torque kernel's for the effort and the torque rows, the rig kernel's for its rows, the
+  step's for the dynamics rows).
 
 fatrop reads gradient outputs as dense vectors, so they are densified (a structurally
 sparse objective gradient made it diverge).
@@ -20,7 +26,8 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from planner.ocp.layout import StageRows
+from planner.ocp.kernels import PointKernels
+from planner.ocp.layout import Layout, StageRows
 
 if TYPE_CHECKING:
     from planner.ocp.transcription import ConstantAccelerationCollocation
@@ -34,44 +41,32 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
     rows), the Gauss-Newton Hessian with the goal curvature, the Lagrangian's
     gradient and the objective's gradient."""
     K, L = nlp.kernels, nlp.layout
-    N, n, nx, nw = L.knots, L.n, L.nx, L.nw
-    torque_start = K.mapped_jacobians(K.torque, N, starts)[0]
-    torque_end = K.mapped_jacobians(K.torque, N, ends)[0]
+    N, nx, nw = L.knots, L.nx, L.nw
     attitude = ca.DM(ca.Sparsity.triplet(3, nw, [0, 1, 2], [3, 4, 5]), 1.0) if nlp.robot.floating else None
-    blocks_h, grads, jac_blocks = [], [], []
+    grads, jac_blocks = [], []
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-    Wq = ca.reshape(X[:N * nw], nw, N)
+    stage_columns = ca.horzsplit(ca.reshape(X[:N * nw], nw, N), 1)     # split once: a slice each costs O(N)
     last = X[N * nw:N * nw + nx]
+    counts = [rows.count for rows in stages]
+    lam_parts = ca.vertsplit(lam_g, np.concatenate([[0], np.cumsum(counts)]).astype(int).tolist())
     offset = 0
     rows_next, cols_next = [], []
     vjp_parts, effort_parts = [], []
     for k in range(N + 1):
         width = nw if k < N else nx
-        variables = Wq[:, k] if k < N else last
-        torques = []      # Jacobians of the effort residuals (their gradient comes with Jᵀλ)
+        variables = stage_columns[k] if k < N else last
         linear: list[tuple[ca.DM, ca.MX]] = []   # (Jacobian, residual) of smoothness and attitude
         if k < N:
-            torques.append(c_effort[:, None] * ca.mtimes(torque_start[k], select_start))
             linear.append((c_smooth * select_a, c_smooth * variables[nx:]))
-        if k >= 1:
-            selection = select_end if k < N else ca.DM.eye(nx)
-            torques.append(c_effort[:, None] * ca.mtimes(torque_end[k - 1], selection))
         if attitude is not None:
             linear.append((c_attitude * attitude[:, :width], c_attitude * variables[3:6]))
-        hessian = 2 * lam_f * (sum((ca.mtimes(J.T, J) for J in torques), ca.MX(width, width))
-                               + sum((ca.mtimes(J.T, J) for J, _ in linear), ca.MX(width, width)))
         gradient = 2 * sum((ca.mtimes(J.T, r) for J, r in linear), ca.MX.zeros(width))
         count = stages[k].count
-        lam = lam_g[offset:offset + count]
-        if k == N and nlp.reach_curvature is not None:
-            curvature, rows = nlp.reach_curvature
-            block = curvature(last[:L.nq], lam[count - rows:])
-            hessian = hessian + ca.diagcat(block, ca.MX.zeros(2 * n, 2 * n))
-        blocks_h.append(hessian)
+        lam = lam_parts[k]
         grads.append(gradient)
         jac_blocks.append(ca.vertcat(*_known(stages[k].jacobians)))
         vjp_parts.append(stages[k].vector_jacobian(lam, lam_f))
-        effort_parts.append(stages[k].vector_jacobian(ca.MX(count, 1), ca.MX(1.0)))
+        effort_parts.append(stages[k].effort_gradient())
         if k < N:
             rows_next += list(range(offset, offset + nx))
             cols_next += list(range((k + 1) * nw, (k + 1) * nw + nx))
@@ -82,7 +77,13 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
     grad_f = ca.densify(grad_linear + ca.vertcat(*effort_parts))   # fatrop reads gradients as dense vectors
     grad_lagrangian = ca.densify(lam_f * grad_linear + ca.vertcat(*vjp_parts)
                                  + ca.mtimes(identity_next.T, lam_g))
-    hessian = ca.diagcat(*blocks_h)
+    curvature = None
+    if nlp.reach_curvature is not None:
+        reach, rows = nlp.reach_curvature
+        curvature = reach(last[:L.nq], lam_parts[N][counts[N] - rows:])
+    hessian = _hessian(K, L, starts, ends, c_effort,
+                       _linear_gram(c_smooth * select_a, None if attitude is None else c_attitude * attitude),
+                       None if attitude is None else c_attitude * attitude[:, :nx], lam_f, curvature)
     grad_p = ca.densify(ca.jtimes(g, P, lam_g, True))
     names_l = ["x", "p", "lam_f", "lam_g"]
     return {
@@ -94,6 +95,37 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
         "nlp_grad": ca.Function("nlp_grad", [X, P, lam_f, lam_g], [objective, g, grad_lagrangian, grad_p],
                                 names_l, ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
     }
+
+
+def _linear_gram(smooth: ca.DM, attitude: ca.DM | None) -> ca.DM:
+    """``Σ JᵀJ`` (nw, nw) of a stage's linear residuals (smoothness, base attitude)."""
+    gram = ca.mtimes(smooth.T, smooth)
+    return gram if attitude is None else gram + ca.mtimes(attitude.T, attitude)
+
+
+def _hessian(K: PointKernels, L: Layout, starts: ca.MX, ends: ca.MX, c_effort: np.ndarray, linear: ca.DM,
+             final_attitude: ca.DM | None, lam_f: ca.MX, curvature: ca.MX | None) -> ca.MX:
+    """The Gauss-Newton Hessian, block diagonal by stage: ``2 λ_f`` times the stage blocks of the
+    compiled per-model stage function ``K.gauss_newton`` (the torques at the stage's interval start
+    and at the end of the interval before, weighted by ``c_effort``) plus the linear residuals'
+    ``linear``, and the goal curvature in the last block.  The stage function is mapped over the
+    stages and its nonzeros become the matrix as they are (the block-diagonal pattern stores dense
+    blocks one after the other): no per-stage graph, O(N) to build."""
+    N, n, nx, nw, nz = L.knots, L.n, L.nx, L.nw, L.nq + 2 * L.n
+    weights = ca.repmat(ca.DM(c_effort), 1, N)
+    jacobian = K.torque.jacobian()
+    at_starts = ca.densify(jacobian.map(N)(starts, ca.MX(n, N)))
+    at_ends = ca.densify(jacobian.map(N)(ends, ca.MX(n, N)))
+    previous = ca.horzcat(ca.MX(n, nz), at_ends[:, :nz * (N - 1)])     # stage 0 has no interval before
+    blocks = 2 * lam_f * (K.gauss_newton.map(N)(at_starts, previous, weights) + ca.repmat(linear, 1, N))
+    last = K.gauss_newton(ca.MX(n, nz), at_ends[:, nz * (N - 1):], ca.DM(c_effort))[:nx, :nx]
+    if final_attitude is not None:
+        last = last + ca.mtimes(final_attitude.T, final_attitude)
+    final = 2 * lam_f * last
+    if curvature is not None:
+        final = final + ca.diagcat(curvature, ca.MX(2 * n, 2 * n))
+    pattern = ca.diagcat(*([ca.Sparsity.dense(nw, nw)] * N + [ca.Sparsity.dense(nx, nx)]))
+    return ca.MX(pattern, ca.vertcat(ca.vec(blocks), ca.vec(ca.densify(final))))
 
 
 def _known(jacobians: list[ca.MX | ca.DM | None]) -> list[ca.MX | ca.DM]:

@@ -3,128 +3,253 @@
 A *point* is ``z = (q, v_arm, a_arm)``: a configuration (Pinocchio layout), the arm
 joint rates (rad/s) and the arm accelerations (rad/s²) held over an interval.
 At a point the OCP needs every limited quantity of the limits table
-(:mod:`planner.limits`) that is not a decision variable itself: the DD torques (0 g
-inverse dynamics; for a free-floating base with zero momentum and the base
-acceleration from the base rows) and the rig's response (suspension joints, rates,
-accelerations and actuator efforts by closed-form IK and suspension-arm RNEA, gimbal
-heights, the wire inclination the servos' 10 ms lag gives, the tension the tension
-loop predicts).  The explicit *step* integrates one interval of constant arm
-acceleration: arm joints exactly, the base pose with the trapezoid rule on SE(3) of
-the zero-momentum base velocity (which depends on the arm joints only, so the step
-is explicit).
+(:mod:`planner.limits`) that is not a decision variable itself, from two kernels:
 
-Each function is generated from the symbolic twin and compiled once to C, cached
-on disk by a hash of its code (:mod:`dynamics.codegen`); where no C compiler is
-available the SX functions themselves are used.
+- ``torque``: the DD torques (0 g inverse dynamics; for a free-floating base with zero
+  momentum and the base acceleration from the base rows), which the effort cost needs
+  at every point whether or not their limit can bind;
+- ``rig``: the rig's response (suspension joints, rates, accelerations and actuator
+  efforts by closed-form IK and suspension-arm RNEA, gimbal heights, the wire
+  inclination the servos' one-period lag gives, the tension the tension loop
+  predicts), which the OCP evaluates only while some rig limit can bind
+  (:mod:`planner.ocp.screen`).  The rig's scalars (:func:`rig_parameters`) are an
+  input, so another suspension height, period or tension compiles nothing.
+
+The explicit *step* integrates one interval of constant arm acceleration: arm joints
+exactly, the base pose with the trapezoid rule on SE(3) of the zero-momentum base
+velocity (which depends on the arm joints only, so the step is explicit).
+
+Each function is generated from the symbolic twin and compiled once to C
+(:func:`planner.compiled.compiled`, found again by a hash of its graph); where no C
+compiler is available the SX functions themselves are used.
 """
 
 from __future__ import annotations
 
-import pathlib
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
-from dynamics.codegen import compiled_library
 from dynamics.errors import CompileError
 from dynamics.rig_symbolic import rig_kinematics, zero_momentum_dynamics
 from dynamics.symbolic import SymbolicModel
+from planner.compiled import compiled, load, read_recipe, recipe_key, reverse_sweep, write_recipe
 from planner.limits import Limit, Quantity
 from planner.setup import Setup
 
-__all__ = ["DECISION_QUANTITIES", "PointKernels"]
+__all__ = ["DECISION_QUANTITIES", "PointKernels", "point_kernels", "rig_parameters"]
 
 DECISION_QUANTITIES = (Quantity.ARM_POSITION, Quantity.ARM_SPEED)
 """Quantities that are decision variables of the OCP: their limits are variable bounds."""
 
 
+def rig_parameters(setup: Setup) -> np.ndarray:
+    """The rig kernel's parameter input: the rig's sampling period (s), the suspension height
+    (m), the tension loop's ripple gain (kg: N of tension per m/s² of gimbal acceleration)
+    and the nominal wire tensions (N, one per wire)."""
+    rig = setup.rig
+    return np.concatenate([[rig.sample_period_s, rig.suspension_height_m, rig.tension_loop.ripple_gain_kg],
+                           np.asarray(setup.nominal_tensions_N, dtype=float)])
+
+
 def _point_quantities(limits: Sequence[Limit]) -> tuple[tuple[Quantity, ...], tuple[Quantity, ...]]:
-    """The kernel's rows, quantity by quantity in table order: interval rows (second order
-    in the timing: they depend on ``a``; the DD torques first, for the effort cost), then
-    knot rows (path and speed quantities)."""
+    """The point's quantities in table order: interval quantities (second order in the timing:
+    they depend on ``a``; the DD torques first), then knot quantities (path and speed)."""
     seen = [Quantity.ARM_TORQUE] + [entry.quantity for entry in limits]
     unique = [q for i, q in enumerate(seen) if q not in seen[:i] and q not in DECISION_QUANTITIES]
     return tuple(q for q in unique if q.order == 2), tuple(q for q in unique if q.order < 2)
 
 
 class PointKernels:
-    """The per-point functions (all of ``z`` (nq + 2n,) unless said otherwise):
+    """The per-point functions (of ``z`` (nq + 2n,), ``r`` = :func:`rig_parameters`):
 
-    - ``point(z)``: the interval rows then the knot rows (``interval`` and ``knot`` name their
-      quantities, ``rows`` their slices); the knot rows do not depend on ``a``; compiled with
-      its Jacobian.
-    - ``torque(z)``: the DD torques alone, with its Jacobian (the Gauss-Newton terms).
-    - ``point_vjp(z, μ)``: ``(∂point/∂z)ᵀ μ`` by reverse mode.
-    - ``step(z, h)``: configuration and arm rates after ``h`` s, with its Jacobian.
+    - ``torque(z)``: the DD torques (n,), with its Jacobian; ``torque_vjp(z, μ)`` its reverse sweep.
+    - ``rig(z, r)``: the rig quantities' rows, interval quantities then knot quantities
+      (``rows`` names their slices; the knot rows do not depend on ``a``), with its Jacobian;
+      ``rig_vjp(z, r, μ) = (∂rig/∂z)ᵀ μ``.  None where the limits name no rig quantity.
+    - ``step(z, h)``: configuration and arm rates after ``h`` s, with its Jacobian;
+      ``step_vjp(z, h, μ)`` its reverse sweep.
     - ``velocity(q, v_arm)``: the full velocity (base velocity from zero momentum).
+    - ``gauss_newton(J_start, J_end, w)``: a stage's Gauss-Newton block (:func:`_gauss_newton_stage`).
+
+    ``interval`` and ``knot`` list the point's quantities (the torques first); ``parameters``
+    is this setup's ``r``; ``sym`` the robot's symbolic twin in 0 g.  With a warm kernel cache
+    the functions are loaded by their recipe (:mod:`planner.compiled`) without building their
+    graphs (~0.2 s).
     """
 
     def __init__(self, setup: Setup, limits: Sequence[Limit], compile_kernels: bool):
-        robot, rig = setup.robot, setup.rig
-        self.sym = sym = SymbolicModel(robot.with_gravity(0.0))
+        self._robot = robot = setup.robot
+        self._sym: SymbolicModel | None = None
+        n = len(robot.arm_joint_names)
+        self.parameters = rig_parameters(setup)
+        self.interval, self.knot = _point_quantities(limits)
+        self.n_wires = len(robot.gimbal_frames)
+        self.compiled = compile_kernels
+        recipe = _recipe(setup, self.interval + self.knot) if compile_kernels else ""
+        found = read_recipe("ocp_kernels", recipe) if recipe else None
+        if found is not None:
+            functions = {name: load(path, [name])[name] for name, path in found["libraries"].items()}
+            meta = found["meta"]
+        else:
+            functions, meta, libraries = self._generate(setup)
+            if recipe and self.compiled:
+                write_recipe("ocp_kernels", recipe, libraries, meta)
+        self.rows: dict[Quantity, slice] = {Quantity.ARM_TORQUE: slice(0, n)}
+        self.rows.update({Quantity(tuple(value)): slice(*bounds) for value, bounds in meta["rows"]})
+        self.n_interval_rig = int(meta["n_interval_rig"])
+        self.torque, self.torque_vjp = functions["ocp_torque"], functions["ocp_torque_vjp"]
+        self.rig: ca.Function | None = functions.get("ocp_rig")
+        self.rig_vjp: ca.Function | None = functions.get("ocp_rig_vjp")
+        self.step, self.step_vjp = functions["ocp_step"], functions["ocp_step_vjp"]
+        self.velocity, self.gauss_newton = functions["ocp_velocity"], functions["ocp_gauss_newton"]
+
+    @property
+    def sym(self) -> SymbolicModel:
+        """The robot's symbolic twin in 0 g."""
+        if self._sym is None:
+            self._sym = SymbolicModel(self._robot.with_gravity(0.0))
+        return self._sym
+
+    def _generate(self, setup: Setup) -> tuple[dict[str, ca.Function], dict[str, object], dict[str, Path]]:
+        """The functions built from the twin (compiled where a compiler is), their row layout, and
+        their libraries."""
+        robot, sym = setup.robot, self.sym
         nq, n = robot.model.nq, len(robot.arm_joint_names)
         q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
         z = ca.vertcat(q, v_arm, a_arm)
+        r = ca.SX.sym("r", self.parameters.size)
+        period, height, ripple, nominal = r[0], r[1], r[2], r[3:]
         motion = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
-        tau = motion.tau
-        base_velocity = ca.Function("base_velocity", [q, v_arm], [motion.v_base])
-        rig_motion = rig_kinematics(sym, robot, setup.arms, q, v_arm, a_arm, motion.qdot)
-        g, g_dot = rig_motion.g, rig_motion.g_dot
-        horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
-        inclination = rig.sample_period_s * horizontal_speed / (rig.suspension_height_m - g[2, :])
-        tension = ca.SX(setup.nominal_tensions_N) + rig.tension_loop.ripple_gain_kg * rig_motion.g_ddot[2, :].T
-        expressions: dict[Quantity, ca.SX] = {
-                       Quantity.ARM_TORQUE: tau, Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot,
-                       Quantity.SUSPENSION_EFFORT: rig_motion.force, Quantity.WIRE_TENSION: tension,
-                       Quantity.SUSPENSION_POSITION: rig_motion.sigma, Quantity.SUSPENSION_SPEED: rig_motion.sigma_dot,
-                       Quantity.GIMBAL_HEIGHT: g[2, :].T, Quantity.WIRE_INCLINATION: inclination.T}
-        self.interval, self.knot = _point_quantities(limits)
-        missing = [q.key for q in self.interval + self.knot if q not in expressions]
-        if missing:
-            raise ValueError(f"the OCP's point kernel cannot evaluate the quantities {missing}")
-        self.rows: dict[Quantity, slice] = {}
-        offset = 0
-        for quantity in self.interval + self.knot:
-            size = int(expressions[quantity].numel())
-            self.rows[quantity] = slice(offset, offset + size)
-            offset += size
-        self.n_interval = self.rows[self.knot[0]].start if self.knot else offset
-        self.n_wires = len(robot.gimbal_frames)
-        point = ca.vertcat(*[expressions[quantity] for quantity in self.interval + self.knot])
-        mu = ca.SX.sym("mu", point.numel())
+        rig_quantities = [quantity for quantity in self.interval + self.knot if quantity is not Quantity.ARM_TORQUE]
+        functions: dict[str, ca.Function] = {}
+        libraries: dict[str, Path] = {}
+        build = self._compiler(functions, libraries)
+        build(ca.Function("ocp_torque", [z], [motion.tau]), True, True)
+        rows, offset, n_interval = [], 0, 0
+        if rig_quantities:
+            rig_motion = rig_kinematics(sym, robot, setup.arms, q, v_arm, a_arm, motion.qdot)
+            g, g_dot = rig_motion.g, rig_motion.g_dot
+            horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
+            expressions: dict[Quantity, ca.SX] = {
+                Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot, Quantity.SUSPENSION_EFFORT: rig_motion.force,
+                Quantity.WIRE_TENSION: nominal + ripple * rig_motion.g_ddot[2, :].T,
+                Quantity.SUSPENSION_POSITION: rig_motion.sigma, Quantity.SUSPENSION_SPEED: rig_motion.sigma_dot,
+                Quantity.GIMBAL_HEIGHT: g[2, :].T, Quantity.WIRE_INCLINATION: (period * horizontal_speed
+                                                                               / (height - g[2, :])).T}
+            missing = [quantity.key for quantity in rig_quantities if quantity not in expressions]
+            if missing:
+                raise ValueError(f"the OCP's point kernels cannot evaluate the quantities {missing}")
+            for quantity in rig_quantities:
+                size = int(expressions[quantity].numel())
+                rows.append((list(quantity.value), [offset, offset + size]))
+                offset += size
+                n_interval = offset if quantity.order == 2 else n_interval
+            build(ca.Function("ocp_rig", [z, r], [ca.vertcat(*[expressions[q] for q in rig_quantities])]), True, True)
         h = ca.SX.sym("h")
         arm_q = robot.arm_q_indices.tolist()
         q_next = ca.SX(q)
         q_next[arm_q] = q[arm_q] + h * v_arm + h**2 / 2 * a_arm
         v_next = v_arm + h * a_arm
         if robot.floating:
+            base_velocity = ca.Function("base_velocity", [q, v_arm], [motion.v_base])
             increment = h * (base_velocity(q, v_arm) + base_velocity(q_next, v_next)) / 2
             q_next[:7] = sym.integrate()(q, ca.vertcat(increment, ca.SX.zeros(n)))[:7]
-        self.libraries: list[pathlib.Path] = []
-        build = self._compiler(compile_kernels)
-        self.point = build(ca.Function("point", [z], [point]), True)
-        self.torque = build(ca.Function("torque", [z], [tau]), True)
-        self.point_vjp = build(ca.Function("point_vjp", [z, mu], [ca.jtimes(point, z, mu, True)]), False)
-        self.step = build(ca.Function("step", [z, h], [ca.vertcat(q_next, v_next)]), True)
-        self.velocity = build(ca.Function("velocity", [q, v_arm], [motion.v]), False)
-        self.compiled = bool(self.libraries)
+        build(ca.Function("ocp_step", [z, h], [ca.vertcat(q_next, v_next)]), True, True)
+        build(ca.Function("ocp_velocity", [q, v_arm], [motion.v]), False, False)
+        build(_gauss_newton_stage(nq, n), False, False)
+        return functions, {"rows": rows, "n_interval_rig": n_interval}, libraries
 
-    def _compiler(self, compile_kernels: bool) -> Callable[[ca.Function, bool], ca.Function]:
-        def build(fun: ca.Function, with_jacobian: bool) -> ca.Function:
-            if not compile_kernels:
-                return fun
-            try:
-                path = compiled_library(fun, with_jacobian=with_jacobian)
-            except CompileError:
-                return fun
-            self.libraries.append(path)
-            return ca.external(fun.name(), str(path))
+    def _compiler(self, functions: dict[str, ca.Function], libraries: dict[str, Path]
+                  ) -> Callable[[ca.Function, bool, bool], None]:
+        """A builder that puts ``fun`` (compiled, or itself without a compiler) and its reverse
+        sweep ``<name>_vjp`` (``reverse``) into ``functions``, their library into ``libraries``."""
+        def build(fun: ca.Function, with_jacobian: bool, reverse: bool) -> None:
+            name = fun.name()
+            if self.compiled:
+                try:
+                    library = compiled(fun, with_jacobian=with_jacobian, reverse=reverse)
+                    functions.update(library.functions)
+                    libraries.update({member: library.path for member in library.functions})
+                    return
+                except CompileError:
+                    self.compiled = False
+            functions[name] = fun
+            if reverse:
+                functions[f"{name}_vjp"] = reverse_sweep(fun)
         return build
 
+
+    @property
+    def n_rig(self) -> int:
+        """Rows of the rig kernel (0 without one)."""
+        return 0 if self.rig is None else int(self.rig.size1_out(0))
+
     @staticmethod
-    def mapped_jacobians(fun: ca.Function, count: int, *args: ca.MX) -> list[list[ca.MX]]:
-        """Dense Jacobians of ``fun``'s first output w.r.t. each input at ``count`` points
-        (the columns of ``args``): per input, the list of ``count`` blocks."""
+    def mapped_jacobians(fun: ca.Function, count: int, *args: ca.MX | ca.DM) -> list[ca.MX]:
+        """Dense Jacobians of ``fun``'s first output w.r.t. its first input at ``count`` points
+        (the columns of ``args``): the list of ``count`` blocks."""
         evaluated = fun.jacobian().map(count)(*args, ca.MX(fun.size1_out(0), count))
-        blocks = list(evaluated) if isinstance(evaluated, (list, tuple)) else [evaluated]
-        return [ca.horzsplit(ca.densify(b), fun.size1_in(i)) for i, b in enumerate(blocks)]
+        block = evaluated[0] if isinstance(evaluated, (list, tuple)) else evaluated
+        return ca.horzsplit(ca.densify(block), fun.size1_in(0))
+
+
+def _gauss_newton_stage(nq: int, n: int) -> ca.Function:
+    """``(J_start, J_end, w) -> H`` (nw, nw): the Gauss-Newton block ``Σ (w∘J S)ᵀ(w∘J S)`` of a
+    stage's torque residuals, ``J_start`` (n, nz) the torque Jacobian at its interval's start
+    ``(q, v, a)`` and ``J_end`` at the end of the interval before ``(q, v, p)`` (zeros at the first
+    stage; the last stage's ``(nx, nx)`` block is the top left of one with ``J_start`` zero), ``w``
+    (n,) the residuals' weights; ``S`` places ``z`` in the stage variables ``(q, v, p, a)``."""
+    nx, nz = nq + 2 * n, nq + 2 * n
+    start, end, weights = ca.SX.sym("J_start", n, nz), ca.SX.sym("J_end", n, nz), ca.SX.sym("w", n)
+    block = ca.SX(nx + n, nx + n)
+    placed_start = list(range(nq + n)) + list(range(nx, nx + n))
+    block[placed_start, placed_start] = _gram(ca.diag(weights) @ start)
+    block[:nx, :nx] += _gram(ca.diag(weights) @ end)
+    return ca.Function("ocp_gauss_newton", [start, end, weights], [ca.densify(block)])
+
+
+def _gram(matrix: ca.SX) -> ca.SX:
+    """``AᵀA`` of an SX matrix, each entry of the upper triangle computed once and mirrored (half
+    the products of ``mtimes``)."""
+    columns = ca.horzsplit(matrix, 1)
+    gram = ca.SX(matrix.shape[1], matrix.shape[1])
+    for i, left in enumerate(columns):
+        for j in range(i, len(columns)):
+            gram[i, j] = gram[j, i] = ca.dot(left, columns[j])
+    return gram
+
+
+RECIPE_MODULES = ("planner.ocp.kernels", "planner.compiled", "dynamics.rig_symbolic", "dynamics.symbolic",
+                  "dynamics.suspension")
+"""The modules the kernels' graphs are built by (their source enters the recipe's key)."""
+
+
+def _recipe(setup: Setup, quantities: Sequence[Quantity]) -> str:
+    """The kernels' recipe key: the robot in 0 g, its arm and gimbal layout, the suspension arms,
+    the point's quantities, the rig parameters' count and the building modules' source."""
+    robot = setup.robot
+    arms = [(repr(arm.params), repr(arm.mount), arm.height_m, arm.name, arm.gravity_m_s2, arm.frame_names,
+             arm.model.saveToString()) for arm in setup.arms]
+    parts = [robot.with_gravity(0.0).saveToString(), robot.arm_q_indices.tolist(), robot.arm_v_indices.tolist(),
+             robot.arm_joint_names, robot.gimbal_frames, robot.floating, arms, [q.value for q in quantities],
+             rig_parameters(setup).size]
+    return recipe_key(parts, RECIPE_MODULES)
+
+
+_MEMO_SIZE = 4
+_MEMO: dict[tuple[int, tuple[str, ...], bool], tuple[Setup, PointKernels]] = {}
+
+
+def point_kernels(setup: Setup, limits: Sequence[Limit], compile_kernels: bool) -> PointKernels:
+    """The :class:`PointKernels` of ``setup``, built once per setup object in a process (another
+    grid, duration, weights or goal of the same set-up reuses them)."""
+    key = (id(setup), tuple(entry.name for entry in limits), compile_kernels)
+    held = _MEMO.get(key)
+    if held is None or held[0] is not setup:
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.pop(next(iter(_MEMO)))
+        held = _MEMO[key] = (setup, PointKernels(setup, limits, compile_kernels))
+    return held[1]

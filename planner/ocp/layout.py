@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from planner.limits import Quantity
+
 
 @dataclass(frozen=True)
 class Layout:
@@ -51,8 +53,8 @@ class Layout:
 
 @dataclass(frozen=True)
 class NamedConstraint:
-    """One named limit as the OCP imposes it: ``expr`` (rows, samples) between ``lower`` and
-    ``upper`` (rows,), ``labels`` naming the rows."""
+    """One named limit as the OCP imposes it: ``expr`` (rows, samples) of ``quantity`` between
+    ``lower`` and ``upper`` (rows,), ``labels`` naming the rows."""
 
     name: str
     unit: str
@@ -60,6 +62,7 @@ class NamedConstraint:
     lower: np.ndarray
     upper: np.ndarray
     labels: list[str]
+    quantity: Quantity
 
 
 Transposed = Callable[[ca.MX, ca.MX], ca.MX]
@@ -75,42 +78,84 @@ def _transposed_product(jacobian: ca.MX | ca.DM | None) -> Transposed:
     return product
 
 
+@dataclass(frozen=True)
+class RowGroup:
+    """Rows of one stage that come and go together.  The *full* NLP imposes every limit; a
+    screened NLP (:mod:`planner.ocp.screen`) only the rows ``present`` (indices into the
+    group's ``full`` rows) of the limits that can bind.
+
+    - value: the present rows (MX, possibly empty); jacobian: theirs w.r.t. the stage's variables.
+    - lower, upper (full,): fixed bounds; ``kind`` "" keeps them, else it names the kernel rows
+      whose limits bound the group ("torque", "rig point" or "rig interval").
+    - transposed: ``(λ, λ_f) ↦ Jᵀλ`` for the present rows' multipliers λ, plus λ_f times the
+      objective's torque terms for the torque groups.
+    """
+
+    value: ca.MX
+    full: int
+    present: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    jacobian: ca.MX | ca.DM | None
+    transposed: Transposed
+    kind: str
+
+
 @dataclass
 class StageRows:
-    """The constraint rows of one stage: values, bounds, Jacobian blocks (w.r.t. the
-    stage's own variables) and their transposed products ``(λ, λ_f) ↦ Jᵀλ`` (plus, for
-    the per-point rows, the objective's gradient through the same reverse sweep)."""
+    """The constraint rows of one stage, group by group."""
 
-    values: list[ca.MX] = field(default_factory=list)
-    lower: list[np.ndarray] = field(default_factory=list)
-    upper: list[np.ndarray] = field(default_factory=list)
-    jacobians: list[ca.MX | ca.DM | None] = field(default_factory=list)
-    transposed: list[Transposed] = field(default_factory=list)
-    kinds: list[str] = field(default_factory=list)
-    """Per group: "" (fixed bounds), or which kernel rows' limits bound it ("point", "interval")."""
+    groups: list[RowGroup] = field(default_factory=list)
 
     def add(self, value: ca.MX, lower: float | np.ndarray, upper: float | np.ndarray,
-            jacobian: ca.MX | ca.DM | None, transposed: Transposed | None = None, kind: str = "") -> None:
-        rows = value.numel()
-        self.kinds.append(kind)
-        self.values.append(value)
-        self.lower.append(np.broadcast_to(np.asarray(lower, dtype=float), (rows,)))
-        self.upper.append(np.broadcast_to(np.asarray(upper, dtype=float), (rows,)))
-        self.jacobians.append(jacobian)
-        self.transposed.append(transposed or _transposed_product(jacobian))
+            jacobian: ca.MX | ca.DM | None, transposed: Transposed | None = None, kind: str = "",
+            full: int | None = None, present: np.ndarray | None = None) -> None:
+        """Rows ``value`` (all of the group unless ``full`` and ``present`` say which)."""
+        rows = int(value.numel())
+        full = rows if full is None else full
+        self.groups.append(RowGroup(
+            value, full, np.arange(rows) if present is None else np.asarray(present, dtype=int),
+            np.broadcast_to(np.asarray(lower, dtype=float), (full,)),
+            np.broadcast_to(np.asarray(upper, dtype=float), (full,)),
+            jacobian, transposed or _transposed_product(jacobian), kind))
+
+    @property
+    def values(self) -> list[ca.MX]:
+        return [group.value for group in self.groups if group.value.numel() > 0]
+
+    @property
+    def jacobians(self) -> list[ca.MX | ca.DM | None]:
+        return [group.jacobian for group in self.groups if group.value.numel() > 0]
 
     @property
     def count(self) -> int:
-        return sum(v.numel() for v in self.values)
+        """Rows present."""
+        return sum(int(group.value.numel()) for group in self.groups)
+
+    @property
+    def full_count(self) -> int:
+        """Rows of the full NLP."""
+        return sum(group.full for group in self.groups)
 
     def vector_jacobian(self, lam: ca.MX, lam_f: ca.MX) -> ca.MX:
         """Σ Jᵀλ over the groups (``lam`` this stage's multipliers) plus ``lam_f`` times the
-        objective's torque terms."""
+        gradient of the objective's torque terms."""
         parts, offset = [], 0
-        for value, product in zip(self.values, self.transposed):
-            parts.append(product(lam[offset:offset + value.numel()], lam_f))
-            offset += value.numel()
-        total = parts[0]
-        for part in parts[1:]:
-            total = total + part
-        return total
+        for group in self.groups:
+            rows = int(group.value.numel())
+            if rows > 0 or group.kind == "torque":
+                parts.append(group.transposed(lam[offset:offset + rows], lam_f))
+            offset += rows
+        return _sum(parts)
+
+    def effort_gradient(self) -> ca.MX:
+        """The gradient of the objective's torque terms w.r.t. the stage's variables."""
+        return _sum([group.transposed(ca.MX(0, 1), ca.MX(1.0)) for group in self.groups
+                     if group.kind == "torque"])
+
+
+def _sum(parts: list[ca.MX]) -> ca.MX:
+    total = parts[0]
+    for part in parts[1:]:
+        total = total + part
+    return total

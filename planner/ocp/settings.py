@@ -48,6 +48,8 @@ class OCPSettings:
       limits active, whose curvature Gauss-Newton leaves out: L-BFGS took 42 iterations (1.7 s) on
       the dual-arm minimum-time reach, Gauss-Newton 64 (6.5 s).
     - compile_kernels: compile the per-point kernels with gcc (else CasADi's VM).
+    - screen_limits: for a fixed duration, impose only the limits that can bind and bring in
+      any the plan misses at the knots (:mod:`planner.ocp.screen`); False: every limit from the start.
     """
 
     duration_s: float | None
@@ -59,6 +61,7 @@ class OCPSettings:
     solver: str = "auto"
     hessian_approximation: str = "auto"
     compile_kernels: bool = True
+    screen_limits: bool = True
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:

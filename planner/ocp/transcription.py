@@ -14,23 +14,28 @@ smoothness and base attitude (and T for minimum time).
 :class:`ConstantAccelerationCollocation` owns the NLP it builds: variables, parameters
 (targets and start, so a moved target needs no rebuild), constraints and their bounds,
 the named constraints, the initial guess and the derivatives (:mod:`planner.ocp.derivatives`).
+The *full* NLP imposes every limit; the one it builds imposes those of its ``screen``
+(:mod:`planner.ocp.screen`), and :meth:`rescreen` rebuilds it for another (no compiler:
+the NLP is a CasADi graph over the compiled kernels).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from planner.limits import Limit, Quantity, Stage, limits_for, torque_bound
+from planner.limits import Quantity, Stage, limits_for, torque_bound
+from planner.ocp.bounds import bounds_by_quantity, kernel_bounds, variable_bounds
 from planner.ocp.derivatives import gauss_newton
-from planner.ocp.kernels import PointKernels
-from planner.ocp.layout import Layout, NamedConstraint, StageRows
+from planner.ocp.kernels import point_kernels
+from planner.ocp.layout import Layout, NamedConstraint, StageRows, Transposed
+from planner.ocp.screen import initial_screen, violated
 from planner.ocp.settings import MIN_TIME_REGULARIZATION, Goal, OCPSettings
 from planner.plan import LimitReport, worst_of
-from planner.problem import MAX_DURATION_S, least_duration_s
 from planner.setup import Setup
 
 
@@ -38,15 +43,20 @@ def _sparse(rows: int, cols: int, row_index: Sequence[int], col_index: Sequence[
     return ca.DM(ca.Sparsity.triplet(rows, cols, list(row_index), list(col_index)), 1.0)
 
 
-def _bounds_by_quantity(setup: Setup, limits: Sequence[Limit]) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
-    """The OCP's bounds per quantity: the intersection of the planning bounds of every limit on it."""
-    bounds: dict[Quantity, tuple[np.ndarray, np.ndarray]] = {}
-    for entry in limits:
-        lower, upper = entry.planning_bounds(setup)
-        if entry.quantity in bounds:
-            lower, upper = np.maximum(bounds[entry.quantity][0], lower), np.minimum(bounds[entry.quantity][1], upper)
-        bounds[entry.quantity] = (lower, upper)
-    return bounds
+class Trajectory(NamedTuple):
+    """The decision vector ``X`` as the NLP reads it: knots ``Q`` (nq, N+1), rates ``V`` and
+    previous accelerations ``Prev`` (n, N+1), accelerations ``A`` (n, N), duration ``T`` (s),
+    the stage columns ``W`` and the last state; the points at the start and end of every interval."""
+
+    W: ca.MX
+    last: ca.MX
+    T: ca.MX
+    Q: ca.MX
+    V: ca.MX
+    Prev: ca.MX
+    A: ca.MX
+    starts: ca.MX
+    ends: ca.MX
 
 
 class ConstantAccelerationCollocation:
@@ -61,128 +71,164 @@ class ConstantAccelerationCollocation:
         self.robot = setup.robot
         self.start_q = np.asarray(setup.targets.start_q, dtype=float)
         self.limits = limits_for(Stage.PLAN)
-        self.kernels = PointKernels(setup, self.limits, settings.compile_kernels)
+        self.kernels = point_kernels(setup, self.limits, settings.compile_kernels)
         self.layout = Layout(self.robot.model.nq, len(self.robot.arm_joint_names), settings.knots,
                              settings.minimum_time)
         self.torque_bound = torque_bound(setup)
-        self._bounds = _bounds_by_quantity(setup, self.limits)
-        self._build()
+        self._bounds = bounds_by_quantity(setup, self.limits)
+        self.parameters = np.concatenate([goal.target_vector(), self.start_q]
+                                         + [values for _, values in goal.waypoints])
+        report_x = ca.MX.sym("x", self.layout.size)
+        self.constraints = self._named_constraints(report_x)
+        self._last_values: tuple[bytes, list[np.ndarray]] | None = None
+        self.report_fn = ca.Function("report", [report_x], [c.expr for c in self.constraints])
         self.x0 = self.initial_guess(guess_goal_q)
+        every = frozenset(self._bounds)
+        self.screened = settings.screen_limits and not settings.minimum_time
+        self.screen = initial_screen(self._values(self.x0), self._bounds) if self.screened else every
+        self.revision = 0
+        self._build()
         self.build_time_s = time.perf_counter() - started
 
-    # --- bounds -----------------------------------------------------------------
-
-    def _rows_bounds(self, quantities: Sequence[Quantity]) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the kernel rows of ``quantities`` (unbounded where no limit names one)."""
-        lows, highs = [], []
-        for quantity in quantities:
-            size = self.kernels.rows[quantity].stop - self.kernels.rows[quantity].start
-            lower, upper = self._bounds.get(quantity, (np.full(size, -np.inf), np.full(size, np.inf)))
-            lows.append(lower)
-            highs.append(upper)
-        return np.concatenate(lows) if lows else np.zeros(0), np.concatenate(highs) if highs else np.zeros(0)
+    # --- bounds and the screen ------------------------------------------------------
 
     def tighten(self, quantity: Quantity, lower: np.ndarray, upper: np.ndarray) -> None:
         """Impose ``lower ≤ quantity ≤ upper`` (per column) too, where tighter than now: the
-        certification's response to a limit missed between the knots.  No rebuild."""
+        certification's response to a limit missed between the knots.  A quantity the screen
+        left out comes in (a rebuild); otherwise only the bounds change."""
         old_lower, old_upper = self._bounds[quantity]
         self._bounds[quantity] = (np.maximum(old_lower, lower), np.minimum(old_upper, upper))
-        self._assemble_bounds()
+        if quantity in self.screen:
+            self._assemble_bounds()
+        else:
+            self.rescreen(self.screen | {quantity})
 
     def planning_bounds(self, quantity: Quantity) -> tuple[np.ndarray, np.ndarray]:
         """The bounds the NLP imposes on ``quantity`` now (columns,)."""
         lower, upper = self._bounds[quantity]
         return lower.copy(), upper.copy()
 
+    def rescreen(self, screen: frozenset[Quantity]) -> None:
+        """Rebuild the NLP imposing the limits of the quantities ``screen``."""
+        self.screen = frozenset(screen)
+        self.revision += 1
+        self._build()
+
+    def violations(self, x: np.ndarray) -> frozenset[Quantity]:
+        """The quantities the screen leaves out whose limits ``x`` misses at the knots."""
+        return violated(self._values(x), self._bounds) - self.screen
+
+    def _values(self, x: np.ndarray) -> dict[Quantity, np.ndarray]:
+        """Every limited quantity at ``x``, (samples, columns)."""
+        return {c.quantity: value for c, value in zip(self.constraints, self._constraint_values(x))}
+
+    def _constraint_values(self, x: np.ndarray) -> list[np.ndarray]:
+        """Each named constraint's values at ``x``, (samples, columns); the last ``x``'s are kept
+        (a solve checks its screen and reports its limits at the same point)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        if self._last_values is None or self._last_values[0] != key:
+            values = self.report_fn(x)
+            self._last_values = (key, [np.asarray(value).T for value in
+                                       (values if isinstance(values, (list, tuple)) else [values])])
+        return self._last_values[1]
+
     def _assemble_bounds(self) -> None:
-        """lbg/ubg and lbx/ubx from the current bounds per quantity."""
-        interval = self._rows_bounds(self.kernels.interval)
-        knot = self._rows_bounds(self.kernels.knot)
-        by_kind = {"interval": interval, "point": (np.concatenate([interval[0], knot[0]]),
-                                                   np.concatenate([interval[1], knot[1]]))}
-        lows, highs = [], []
+        """lbg/ubg of the full NLP and of the built one (its rows ``rows_in_full``), lbx/ubx."""
+        by_kind = {kind: kernel_bounds(self.kernels, self._bounds, kind) for kind in ("torque", "rig point",
+                                                                                       "rig interval")
+                   if kind == "torque" or self.kernels.rig is not None}
+        lows, highs, present, offset = [], [], [], 0
         for rows in self._stages:
-            for lower, upper, kind in zip(rows.lower, rows.upper, rows.kinds):
-                lower, upper = by_kind.get(kind, (lower, upper))
+            for group in rows.groups:
+                lower, upper = by_kind.get(group.kind, (group.lower, group.upper))
                 lows.append(lower)
                 highs.append(upper)
-        self.lbg, self.ubg = np.concatenate(lows), np.concatenate(highs)
-        self.lbx, self.ubx = self._variable_bounds()
-
-    def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Arm joint ranges and speeds on every knot (the decision-variable limits); for minimum time,
-        T from one rig period per interval to the longest scenario duration."""
-        L, arm_q = self.layout, self.robot.arm_q_indices
-        lower, upper = np.full(L.nw, -np.inf), np.full(L.nw, np.inf)
-        for quantity, columns in ((Quantity.ARM_POSITION, arm_q), (Quantity.ARM_SPEED, np.arange(L.nq, L.nq + L.n))):
-            if quantity in self._bounds:
-                lower[columns], upper[columns] = self._bounds[quantity]
-        shortest = least_duration_s(L.knots, self.setup.rig.sample_period_s)
-        low_t, high_t = ([np.array([shortest])], [np.array([MAX_DURATION_S])]) if L.free_time else ([], [])
-        return (np.concatenate([np.tile(lower, L.knots), lower[:L.nx]] + low_t),
-                np.concatenate([np.tile(upper, L.knots), upper[:L.nx]] + high_t))
+                present.append(offset + group.present)
+                offset += group.full
+        self.lbg_full, self.ubg_full = np.concatenate(lows), np.concatenate(highs)
+        self.rows_in_full = np.concatenate(present)
+        self.lbg, self.ubg = self.lbg_full[self.rows_in_full], self.ubg_full[self.rows_in_full]
+        self.lbx, self.ubx = variable_bounds(self.layout, self.robot.arm_q_indices, self._bounds, self.screen,
+                                             self.setup.rig.sample_period_s)
 
     # --- the NLP ----------------------------------------------------------------
+
+    def _trajectory(self, X: ca.MX) -> Trajectory:
+        L, s = self.layout, self.settings
+        N, n, nq, nx, nw = L.knots, L.n, L.nq, L.nx, L.nw
+        W = ca.reshape(X[:N * nw], nw, N)
+        last = X[N * nw:N * nw + nx]
+        T = X[-1] if s.duration_s is None else ca.MX(s.duration_s)
+        Q = ca.horzcat(W[:nq, :], last[:nq])
+        V = ca.horzcat(W[nq:nq + n, :], last[nq:nq + n])
+        Prev = ca.horzcat(W[nq + n:nx, :], last[nq + n:])
+        A = W[nx:, :]
+        return Trajectory(W, last, T, Q, V, Prev, A, ca.vertcat(Q[:, :-1], V[:, :-1], A),
+                          ca.vertcat(Q[:, 1:], V[:, 1:], Prev[:, 1:]))
 
     def _build(self) -> None:
         robot, s, L, K, goal = self.robot, self.settings, self.layout, self.kernels, self.goal
         N, n, nq, nx, nw = L.knots, L.n, L.nq, L.nx, L.nw
         arm_q = robot.arm_q_indices
         X = ca.MX.sym("x", L.size)
-        W = ca.reshape(X[:N * nw], nw, N)
-        last = X[N * nw:N * nw + nx]
-        T = X[-1] if s.duration_s is None else ca.MX(s.duration_s)
+        traj = self._trajectory(X)
+        W, last, T, Q, V, Prev, A, starts, ends = traj
         h = T / N
-        Q = ca.horzcat(W[:nq, :], last[:nq])
-        V = ca.horzcat(W[nq:nq + n, :], last[nq:nq + n])
-        Prev = ca.horzcat(W[nq + n:nx, :], last[nq + n:])
-        A = W[nx:, :]
-        starts = ca.vertcat(Q[:, :-1], V[:, :-1], A)          # (q_k, v_k, a_k)
-        ends = ca.vertcat(Q[:, 1:], V[:, 1:], Prev[:, 1:])     # (q_k+1, v_k+1, p_k+1)
-
+        P = ca.MX.sym("p", self.parameters.size)
         n_targets = len(goal.joints) + 3 * len(goal.positions)
-        n_waypoints = sum(values.size for _, values in goal.waypoints)
-        P = ca.MX.sym("p", n_targets + nq + n_waypoints)
         targets, start_q, waypoint_values = P[:n_targets], P[n_targets:n_targets + nq], P[n_targets + nq:]
-        self.parameters = np.concatenate([goal.target_vector(), self.start_q]
-                                         + [values for _, values in goal.waypoints])
 
-        point_start, point_end = K.point.map(N)(starts), K.point.map(N)(ends)
+        exact = not L.free_time
+        rig_rows = self._rig_present()
+        r = ca.repmat(ca.DM(K.parameters), 1, N)
+        tau = {"start": K.torque.map(N)(starts), "end": K.torque.map(N)(ends)}
+        rig = {end: K.rig.map(N)(z, r) for end, z in (("start", starts), ("end", ends))} \
+            if rig_rows.size and K.rig is not None else {}
+        torque_in = Quantity.ARM_TORQUE in self.screen
+        jac_tau = {end: K.mapped_jacobians(K.torque, N, z) for end, z in (("start", starts), ("end", ends))} \
+            if exact and torque_in else {}
+        jac_rig = {end: K.mapped_jacobians(K.rig, N, z, r) for end, z in (("start", starts), ("end", ends))} \
+            if exact and rig and K.rig is not None else {}
         steps = K.step.map(N)(starts, ca.repmat(h, 1, N))
+        step_jac = K.mapped_jacobians(K.step, N, starts, ca.repmat(h, 1, N)) if exact else None
+        step_columns = ca.horzsplit(ca.repmat(h, 1, N), 1)
         dynamics = ca.horzcat(W[:nx, 1:], last) - ca.vertcat(steps, A)
-        n_int = K.n_interval
 
         # selections: point inputs → stage variables
         select_start = _sparse(nq + 2 * n, nw, range(nq + 2 * n), list(range(nq + n)) + list(range(nx, nw)))
         select_end = _sparse(nq + 2 * n, nw, range(nx), range(nx))
         select_a = _sparse(n, nw, range(n), range(nx, nw))
-        if L.free_time:
-            step_jac = point_jac_start = point_jac_end = None
-        else:
-            step_jac = K.mapped_jacobians(K.step, N, starts, ca.repmat(h, 1, N))[0]
-            point_jac_start = K.mapped_jacobians(K.point, N, starts)[0]
-            point_jac_end = K.mapped_jacobians(K.point, N, ends)[0]
         arm_rows = _sparse(len(arm_q), nw, range(len(arm_q)), arm_q.tolist())
-
         c_effort = np.sqrt(s.weight_effort / 2) / self.torque_bound
         effort_weight = h * c_effort**2       # objective Σ effort_weight·τ² at every interval end
+
+        # columns split once: slicing a column out of a (rows, N) MX costs O(N), so per stage O(N²)
+        columns = {"start": ca.horzsplit(starts, 1), "end": ca.horzsplit(ends, 1)}
+        tau_columns = {end: ca.horzsplit(value, 1) for end, value in tau.items()}
+        rig_columns = {end: ca.horzsplit(value, 1) for end, value in rig.items()}
+
+        def add_point(rows: StageRows, end: str, k: int, selection: ca.DM, kind: str) -> None:
+            point = columns[end][k]
+            self._add_torque(rows, tau_columns[end][k], jac_tau[end][k] if jac_tau else None, selection, point,
+                             effort_weight, torque_in)
+            self._add_rig(rows, rig_columns[end][k] if rig else None, jac_rig[end][k] if jac_rig else None,
+                          selection, point, kind, rig_rows)
+
         stages = [StageRows() for _ in range(N + 1)]
+        dynamics_columns = ca.horzsplit(dynamics, 1)
         for k in range(N):
             rows = stages[k]
-            jac_dyn = None if step_jac is None else -ca.vertcat(ca.mtimes(step_jac[k], select_start), select_a)
-            rows.add(dynamics[:, k], 0.0, 0.0, jac_dyn)
+            rows.add(dynamics_columns[k], 0.0, 0.0,
+                     None if step_jac is None else -ca.vertcat(ca.mtimes(step_jac[k], select_start), select_a),
+                     self._step_transposed(columns["start"][k], step_columns[k], select_start, select_a))
             if k == 0:
-                rows.add(ca.vertcat(Q[:, 0] - start_q, V[:, 0], Prev[:, 0]), 0.0, 0.0, _sparse(nx, nw, range(nx),
-                                                                                               range(nx)))
-            self._add_point(rows, point_start[:, k], None if point_jac_start is None else point_jac_start[k],
-                            select_start, starts[:, k], "point", effort_weight)
+                rows.add(ca.vertcat(Q[:, 0] - start_q, V[:, 0], Prev[:, 0]), 0.0, 0.0,
+                         _sparse(nx, nw, range(nx), range(nx)))
+            add_point(rows, "start", k, select_start, "rig point")
             if k >= 1:
-                self._add_point(rows, point_end[:n_int, k - 1],
-                                None if point_jac_end is None else point_jac_end[k - 1][:n_int, :],
-                                select_end, ends[:, k - 1], "interval", effort_weight)
+                add_point(rows, "end", k - 1, select_end, "rig interval")
         final = stages[N]
-        self._add_point(final, point_end[:, N - 1], None if point_jac_end is None else point_jac_end[N - 1],
-                        ca.DM.eye(nx), ends[:, N - 1], "point", effort_weight)
+        add_point(final, "end", N - 1, ca.DM.eye(nx), "rig point")
         final.add(V[:, N], 0.0, 0.0, _sparse(n, nx, range(n), range(nq, nq + n)))
         offset = 0
         for knot, values in goal.waypoints:
@@ -201,19 +247,64 @@ class ConstantAccelerationCollocation:
 
         c_smooth = np.sqrt(s.weight_smoothness)
         c_attitude = np.sqrt(4 * s.weight_base_attitude)
-        tau_start, tau_end = point_start[:n, :], point_end[:n, :]
         attitude = Q[3:6, :] if robot.floating else ca.MX.zeros(0, N + 1)
-        regularisation = h * (ca.sumsqr(c_effort * tau_start) + ca.sumsqr(c_effort * tau_end)
+        regularisation = h * (ca.sumsqr(c_effort * tau["start"]) + ca.sumsqr(c_effort * tau["end"])
                               + ca.sumsqr(c_smooth * A) + ca.sumsqr(c_attitude * attitude))
         objective = MIN_TIME_REGULARIZATION * regularisation + T if L.free_time else regularisation
-
-        self.constraints = self._named_constraints(Q, V, point_start, point_end)
-        self.report_fn = ca.Function("report", [X], [c.expr for c in self.constraints])
         self.nlp = {"x": X, "f": objective, "g": g, "p": P}
-        self.n_variables, self.n_constraints = X.numel(), g.numel()
+        self.n_variables, self.n_constraints = X.numel(), self.lbg_full.size
         self.derivatives = None if L.free_time else gauss_newton(
             self, X, P, g, objective, stages, starts, ends, c_effort * np.sqrt(float(h)),
             c_smooth * np.sqrt(float(h)), c_attitude * np.sqrt(float(h)), select_start, select_end, select_a)
+
+    def _step_transposed(self, point: ca.MX, h: ca.MX, select_start: ca.DM, select_a: ca.DM) -> Transposed:
+        """``(λ, λ_f) ↦ Jᵀλ`` of a stage's dynamics rows ``x_{k+1} - (step(z_k, h), a_k)`` by the
+        step's reverse sweep (cheaper than its Jacobian, which only the constraint Jacobian needs)."""
+        step_vjp, rows = self.kernels.step_vjp, self.layout.nq + self.layout.n
+
+        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            return -(ca.mtimes(select_start.T, step_vjp(point, h, lam[:rows])) + ca.mtimes(select_a.T, lam[rows:]))
+        return transposed
+
+    def _rig_present(self) -> np.ndarray:
+        """The rig kernel's rows (indices) whose quantities the screen holds."""
+        K = self.kernels
+        rows = [np.arange(K.rows[q].start, K.rows[q].stop) for q in K.interval + K.knot
+                if q is not Quantity.ARM_TORQUE and q in self.screen]
+        return np.concatenate(rows) if rows else np.zeros(0, dtype=int)
+
+    def _add_torque(self, rows: StageRows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
+                    effort_weight: ca.MX, present: bool) -> None:
+        """The torque rows at ``point`` (present if their limit is screened in), whose reverse
+        sweep also gives the gradient of the effort term ``Σ effort_weight·τ²`` at this point."""
+        K, n = self.kernels, self.layout.n
+        seed = 2 * effort_weight * value
+
+        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            weights = lam_f * seed + lam if lam.numel() > 0 else lam_f * seed
+            return ca.mtimes(selection.T, K.torque_vjp(point, weights))
+        rows.add(value if present else ca.MX(0, 1), -np.inf, np.inf,
+                 None if jacobian is None or not present else ca.mtimes(jacobian, selection), transposed, "torque",
+                 full=n, present=np.arange(n) if present else np.zeros(0, dtype=int))
+
+    def _add_rig(self, rows: StageRows, value: ca.MX | None, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
+                 kind: str, present: np.ndarray) -> None:
+        """The rig rows at ``point`` (all rows, ``kind`` "rig point", or the interval rows, "rig
+        interval") whose quantities the screen holds."""
+        K = self.kernels
+        if K.rig is None or K.rig_vjp is None:
+            return
+        full = K.n_interval_rig if kind == "rig interval" else K.n_rig
+        present = present[present < full]
+        rig, rig_vjp, parameters = K.rig, K.rig_vjp, ca.DM(K.parameters)
+        embed = _sparse(rig.size1_out(0), present.size, present.tolist(), range(present.size))
+
+        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            return ca.mtimes(selection.T, rig_vjp(point, parameters, ca.mtimes(embed, lam)))
+        chosen = present.tolist()
+        rows.add(value[chosen] if value is not None and present.size else ca.MX(0, 1), -np.inf, np.inf,
+                 None if jacobian is None or not present.size else ca.mtimes(jacobian[chosen, :], selection),
+                 transposed, kind, full=full, present=present)
 
     def _add_reach(self, final: StageRows, q_last: ca.MX, targets: ca.MX) -> tuple[ca.Function, int] | None:
         """End-effector position rows at the last knot; their exact curvature (for the Hessian)."""
@@ -230,38 +321,27 @@ class ConstantAccelerationCollocation:
         final.add(reach(q_last) - targets, 0.0, 0.0, jacobian(q_last))
         return curvature, int(expr.numel())
 
-    def _add_point(self, rows: StageRows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
-                   kind: str, effort_weight: ca.MX | np.ndarray) -> None:
-        """Rows of the per-point kernel at ``point`` (the first ``value.numel()`` outputs: all of
-        them, ``kind`` "point", or the interval rows, "interval"), with their Jacobian w.r.t. the
-        stage variables, and one reverse sweep for their ``Jᵀλ`` and the gradient of the effort
-        term ``Σ effort_weight·τ²`` at this point."""
-        total, n = self.kernels.point.size1_out(0), self.layout.n
-        seed = ca.vertcat(2 * effort_weight * value[:n], ca.MX.zeros(total - n))
-
-        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
-            padded = ca.vertcat(lam, ca.MX.zeros(total - value.numel())) if value.numel() < total else lam
-            return ca.mtimes(selection.T, self.kernels.point_vjp(point, padded + lam_f * seed))
-        rows.add(value, -np.inf, np.inf, None if jacobian is None else ca.mtimes(jacobian, selection), transposed,
-                 kind)
-
-    def _named_constraints(self, Q: ca.MX, V: ca.MX, point_start: ca.MX, point_end: ca.MX) -> list[NamedConstraint]:
-        """Every limit of the table as (rows, samples): interval quantities at both ends of each
-        interval, knot quantities at the knots, decision quantities on the variables."""
-        K, setup = self.kernels, self.setup
-        n_int = K.n_interval
-        both = ca.horzcat(point_start[:n_int, :], point_end[:n_int, :])
-        knots = ca.horzcat(point_start[n_int:, :], point_end[n_int:, -1])
-        decision = {Quantity.ARM_POSITION: Q[self.robot.arm_q_indices.tolist(), :], Quantity.ARM_SPEED: V}
+    def _named_constraints(self, X: ca.MX) -> list[NamedConstraint]:
+        """Every limit of the table as (rows, samples) of the decision ``X``, whatever the screen:
+        interval quantities at both ends of each interval, knot quantities at the knots, decision
+        quantities on the variables."""
+        K, setup, N = self.kernels, self.setup, self.layout.knots
+        traj = self._trajectory(X)
+        tau = [K.torque.map(N)(z) for z in (traj.starts, traj.ends)]
+        r = ca.repmat(ca.DM(K.parameters), 1, N)
+        rig = [K.rig.map(N)(z, r) for z in (traj.starts, traj.ends)] if K.rig is not None else []
+        decision = {Quantity.ARM_POSITION: traj.Q[self.robot.arm_q_indices.tolist(), :], Quantity.ARM_SPEED: traj.V}
         named = []
         for entry in self.limits:
             if entry.quantity in decision:
                 expr = decision[entry.quantity]
             else:
+                start, end = tau if entry.quantity is Quantity.ARM_TORQUE else rig
                 rows = K.rows[entry.quantity]
-                expr = both[rows, :] if entry.quantity in K.interval else knots[rows.start - n_int:rows.stop - n_int, :]
+                expr = ca.horzcat(start[rows, :], end[rows, :] if entry.quantity.order == 2 else end[rows, -1])
             lower, upper = entry.planning_bounds(setup)
-            named.append(NamedConstraint(entry.name, entry.unit, expr, lower, upper, entry.labels(setup)))
+            named.append(NamedConstraint(entry.name, entry.unit, expr, lower, upper, entry.labels(setup),
+                                         entry.quantity))
         return named
 
     def initial_guess(self, goal_q: np.ndarray) -> np.ndarray:
@@ -290,10 +370,8 @@ class ConstantAccelerationCollocation:
 
     def limit_reports(self, x: np.ndarray) -> tuple[LimitReport, ...]:
         """The worst value of every named constraint at the decision ``x``."""
-        values = self.report_fn(x)
-        values = values if isinstance(values, (list, tuple)) else [values]
-        return tuple(worst_of(c.name, c.unit, np.asarray(value).T, c.lower[None, :], c.upper[None, :], c.labels)
-                     for c, value in zip(self.constraints, values))
+        return tuple(worst_of(c.name, c.unit, value, c.lower[None, :], c.upper[None, :], c.labels)
+                     for c, value in zip(self.constraints, self._constraint_values(x)))
 
     def full_velocities(self, Q: np.ndarray, V_arm: np.ndarray) -> np.ndarray:
         """Velocities (N+1, nv) at the knots: the base's from zero momentum."""
