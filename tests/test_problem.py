@@ -220,7 +220,8 @@ def test_to_dict_round_trips_through_json(name: str) -> None:
     assert content["duration"] == "min" and content["overrides"] == ["duration=min"]
     assert set(content["weights"]) == {"effort", "base_attitude", "smoothness"}
     assert set(content["limits"]) == {"torque_scale", "speed_scale", "gravity_margin_Nm",
-                                      "inclination_rad", "tension_margin_N", "fidelity_rad", "fidelity_ee_m", "clearance_m"}
+                                      "inclination_rad", "tension_margin_N", "fidelity_rad", "fidelity_ee_m",
+                                      "clearance_m"}
     assert set(content["rig"]["uncertainty"]) == {"friction_rel", "pulley_inertia_rel", "tension_bias_N",
                                                   "servo_bandwidth_rel"}
 
