@@ -257,14 +257,15 @@ def _rig_layer(arms: tuple[SuspensionArm, ...], suspension_q: np.ndarray) -> Lay
             poses[k, 4 * a:4 * a + 4] = [pin.SE3ToXYZQUAT(data.oMi[j]) for j in range(1, 5)]
         length_1, length_2 = p.beam_lengths_m
         pad = CARRIAGE_SIDE_M / 2.0
+        side = -1.0 if arm.mount.mirrored else 1.0   # a mirrored mount's carriages sit on its other side
         boxes += [
             Box(4 * a, (BEAM_SECTION_M, length_1, BEAM_SECTION_M), (0.0, length_1 / 2.0, half), _IDENTITY,
                 COLOURS["beam"]),
             Box(4 * a + 1, (p.c_sl3_m + p.c_sl4_m + 2 * pad, p.delta_l_m + 2 * pad, 4 * half),
-                ((p.c_sl4_m - p.c_sl3_m) / 2.0, p.delta_l_m / 2.0, 0.0), _IDENTITY, COLOURS["carriage"]),
+                (side * (p.c_sl4_m - p.c_sl3_m) / 2.0, p.delta_l_m / 2.0, 0.0), _IDENTITY, COLOURS["carriage"]),
             Box(4 * a + 2, (BEAM_SECTION_M, length_2, BEAM_SECTION_M), (0.0, length_2 / 2.0, -half), _IDENTITY,
                 COLOURS["beam"]),
-            Box(4 * a + 3, (p.c_sl5_m + 2 * pad, 2 * pad, 2 * half), (-p.c_sl5_m / 2.0, 0.0, -half), _IDENTITY,
+            Box(4 * a + 3, (p.c_sl5_m + 2 * pad, 2 * pad, 2 * half), (-side * p.c_sl5_m / 2.0, 0.0, -half), _IDENTITY,
                 COLOURS["carriage"]),
             Box(None, (BEAM_SECTION_M, BEAM_SECTION_M, MAST_HEIGHT_M),
                 _triple(arm.origin_W + [0.0, 0.0, MAST_HEIGHT_M / 2.0]), _IDENTITY, COLOURS["pedestal"]),
