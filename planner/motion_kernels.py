@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -37,8 +38,9 @@ from planner.compiled import compiled, load, read_recipe, recipe_key, write_reci
 __all__ = ["MotionKernel", "SuspensionKernel", "motion_kernel", "suspension_kernel"]
 
 _MEMO_SIZE = 8
-_MOTION: dict[int, tuple[RobotModel, MotionKernel]] = {}
-_SUSPENSION: dict[int, tuple[SuspensionArm, SuspensionKernel]] = {}
+K = TypeVar("K")
+_MOTION: dict[int, tuple[Any, MotionKernel]] = {}
+_SUSPENSION: dict[int, tuple[Any, SuspensionKernel]] = {}
 
 
 _MODULES = ("planner.motion_kernels", "planner.compiled", "dynamics.rig_symbolic", "dynamics.symbolic")
@@ -162,22 +164,23 @@ class SuspensionKernel:
         return self._efforts(s, s_dot, s_ddot, pulls)[0]
 
 
+def _memoised(memo: dict[int, tuple[Any, K]], owner: object, build: Callable[[], K]) -> K:
+    """The kernel of ``owner`` (keyed by identity, the owner kept alive with it), built once;
+    the oldest of _MEMO_SIZE is dropped."""
+    held = memo.get(id(owner))
+    if held is None or held[0] is not owner:
+        if len(memo) >= _MEMO_SIZE:
+            memo.pop(next(iter(memo)))
+        held = memo[id(owner)] = (owner, build())
+    return held[1]
+
+
 def motion_kernel(robot: RobotModel) -> MotionKernel:
     """The :class:`MotionKernel` of ``robot``, built once per robot object in a process."""
-    held = _MOTION.get(id(robot))
-    if held is None or held[0] is not robot:
-        if len(_MOTION) >= _MEMO_SIZE:
-            _MOTION.pop(next(iter(_MOTION)))
-        held = _MOTION[id(robot)] = (robot, MotionKernel(robot))
-    return held[1]
+    return _memoised(_MOTION, robot, lambda: MotionKernel(robot))
 
 
 def suspension_kernel(arm: SuspensionArm) -> SuspensionKernel:
     """The :class:`SuspensionKernel` of ``arm``, built once per arm object in a process."""
-    held = _SUSPENSION.get(id(arm))
-    if held is None or held[0] is not arm:
-        if len(_SUSPENSION) >= _MEMO_SIZE:
-            _SUSPENSION.pop(next(iter(_SUSPENSION)))
-        held = _SUSPENSION[id(arm)] = (arm, SuspensionKernel(arm))
-    return held[1]
+    return _memoised(_SUSPENSION, arm, lambda: SuspensionKernel(arm))
 
