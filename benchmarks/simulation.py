@@ -11,10 +11,12 @@ recording is not what is timed):
   the drift of the centroidal momentum at the end (relative and absolute).
 
 Each case runs on both simulator backends in the same process: ``numeric`` (Python RK4
-over Pinocchio, the baseline) and ``compiled`` (CasADi-generated C, one call per 10 ms
-chunk).  The torques are given as a ``TorqueSeries`` sampled on the step grid (the cosine at
-every step start, as the callable gives): the compiled backend chunks only series input.
-``kernel_build_s`` is the time to build (and compile, or load from the disk cache) the
+over Pinocchio, the baseline, one run) and ``compiled`` (CasADi-generated C: on the ground one
+call per block of 20 rig samples of 10 ms, the rig's references taken inside the kernel; in
+space one call per 10 steps; best of ``--repeat`` runs).  The torques are given as a
+``TorqueSeries`` sampled on the step grid (the cosine at every step start, as the callable
+gives): the compiled backend chunks only series input.  ``kernel_build_s`` is the time to build
+(and compile, or load from the disk cache by their recipe, without building their graphs) the
 compiled kernels before the timed run; set ``SPACEBED_CACHE`` to an empty folder for a cold
 compile.  ``kernel_build_other_rig_s`` (ground rows) is the same for a rig with other friction,
 pulley inertia, sensor bias, tension-loop and suspension-servo values (:data:`OTHER_RIG`): those
@@ -22,8 +24,9 @@ are inputs of the kernels, so it builds and compiles nothing.  dt stays 1 ms: a 
 also coarsens the zero-order hold of the torque input (the tool-roll angle after 10 s moved
 from 2.3 to 11.6 rad at 5 ms), so it would not be the same simulation.
 
-Target (issue): >= 100x real time at a momentum drift <= 1e-8 (relative), judged on the
-compiled rows.
+Target (issue 15): >= 150x real time at a momentum drift <= 1e-8 (relative), judged on the
+compiled rows.  The machine's load decides much of a figure: compare builds in one sitting,
+alternating them.
 
 ``python -m benchmarks.simulation [--duration S] [--json] [--profile]``; ``--profile``
 runs one ground simulation under cProfile and prints the top functions by
@@ -61,7 +64,7 @@ FREQUENCY_HZ = np.array([1.0, 1.2, 1.4, 1.6, 1.8, 2.0])
 suspension arms' reach on the rig (0.2–0.45 Hz sines needed the torques cut to 1/8)."""
 DT_S = 1e-3
 RECORD_EVERY = 10
-TARGET_REAL_TIME = 100.0
+TARGET_REAL_TIME = 150.0
 TARGET_DRIFT = 1e-8
 BASE_TWIST0 = np.array([0.02, -0.01, 0.01, 0.01, 0.02, -0.015])
 """Initial base twist of the space case (m/s, rad/s, local frame)."""
@@ -133,8 +136,10 @@ def _kernel_build_s(build: Callable[[], Any], backend: str) -> float | None:
     return time.perf_counter() - start
 
 
-def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "compiled") -> dict[str, Any]:
-    """One ground-rig run; halves the torque amplitudes while the suspension arms cannot follow."""
+def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "compiled",
+                 repeat: int = 1) -> dict[str, Any]:
+    """A ground-rig run, best of ``repeat``; halves the torque amplitudes while the suspension arms
+    cannot follow."""
     rig = RigParams()
     build_s, other_s = (_kernel_build_s(partial(_ground_kernels, robot, r), backend) for r in (rig, OTHER_RIG))
     scale = 1.0
@@ -146,13 +151,17 @@ def bench_ground(name: str, robot: RobotModel, duration: float, backend: str = "
         if result.ok or "suspension" not in result.message or scale < 0.1:
             break
         scale /= 2
+    for _ in range(repeat - 1):
+        again = _timed(_ground_call(robot, duration, scale, backend))
+        if again[1] < wall:
+            result, wall, cpu = again
     return {"case": f"{name} [{backend}]", "backend": backend, "kernel_build_s": build_s,
             "kernel_build_other_rig_s": other_s, "status": result.status.value, "message": result.message,
             "torque_amplitude_scale": scale,
             "sim_s": duration, "steps": result.n_steps,
             "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "real_time_factor_cpu": duration / cpu, "us_per_step": 1e6 * wall / max(result.n_steps, 1),
-            "events": [f"{e.kind}:{e.name}@{e.time_s:.2f}s x{e.count}" for e in result.events],
+            "repeats": repeat, "events": [f"{e.kind}:{e.name}@{e.time_s:.2f}s x{e.count}" for e in result.events],
             "momentum_drift_rel": None, "momentum_drift_abs": None}
 
 
@@ -186,8 +195,9 @@ def run(duration: float = 10.0, repeat: int = 3) -> dict[str, Any]:
     """All simulation cases and the verdict on the issue's target."""
     rows = []
     for backend in ("numeric", "compiled"):
-        rows += [bench_ground("ground/fixed-base", fixed_base_robot(), duration, backend),
-                 bench_ground("ground/free-floating", space_robot(), duration, backend),
+        times = repeat if backend == "compiled" else 1   # the numeric baseline runs ~10 s a case
+        rows += [bench_ground("ground/fixed-base", fixed_base_robot(), duration, backend, times),
+                 bench_ground("ground/free-floating", space_robot(), duration, backend, times),
                  bench_space(duration, repeat, backend)]
     numeric = [r for r in rows if r.get("backend") == "numeric"]
     rows_judged = [r for r in rows if r.get("backend") == "compiled"]
@@ -263,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0,
                         help="simulated seconds per case (default 10)")
-    parser.add_argument("--repeat", type=int, default=3, help="space runs, best taken (default 3)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs of each compiled case and of the space cases, best taken (default 3)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON line")
     parser.add_argument("--profile", action="store_true", help="cProfile one ground run instead")
     parser.add_argument("--floating", action="store_true", help="with --profile: the free-flyer model")

@@ -1,42 +1,26 @@
 """CasADi functions compiled once (:mod:`dynamics.codegen`) and found again without generating C.
 
-:func:`dynamics.codegen.compiled_library` names a library by the SHA-256 of its generated C
-source, so finding a cached library means generating that source first: ~0.8 s for the OCP's
-rig kernel with its Jacobian (328k SX nodes), ~1.3 s for the OCP's kernels in all, on every
-build.  Two shortcuts, both keeping that library's name as the truth:
-
-- :func:`compiled` looks a function's library up by the SHA-256 of its serialised graph (what
-  the C is generated from; ~20 ms) with CasADi's version, the optimisation flag, the CPU gcc
-  targets and what is compiled beside it (its Jacobian, its reverse sweep): an index file
-  ``index-<name>-<key>`` in the kernel cache holds the library's file name;
-- a *recipe* (:func:`recipe_key`, :func:`read_recipe`, :func:`write_recipe`) skips building the
-  graph as well: its key hashes what the graph is built from (the models, their parameters,
-  the source of the modules that build it, this CPU) and its file ``recipe-<name>-<key>.json``
-  names the libraries and what the caller needs to know of them.
-
-A missing or stale entry falls back to generating (and, on a miss, compiling, with a line on
-stderr) and is rewritten.  Loaded functions are kept per process.
+:func:`compiled` finds a function's library by the hash of its serialised graph with what is
+compiled beside it (its Jacobian, its reverse sweep): :func:`dynamics.codegen.indexed_library`.
+A *recipe* (:func:`recipe_key`, :func:`read_recipe`, :func:`write_recipe`: those of
+:mod:`dynamics.codegen` at this module's optimisation flag) skips building the graph as well;
+:func:`recipe_functions` is the usual round of the two.  Loaded functions are kept per process.
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import importlib.util
-import json
-import os
 import pathlib
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import casadi as ca
 
-from dynamics.codegen import _default_cache_dir, _native_target, compiled_bundle
+from dynamics import codegen
+from dynamics.codegen import compiled_bundle, indexed_library, read_recipe, write_recipe
 from dynamics.errors import CompileError
 
-__all__ = ["Library", "compiled", "load", "read_recipe", "recipe_key", "reverse_sweep", "write_recipe"]
+__all__ = ["Library", "compiled", "load", "read_recipe", "recipe_functions", "recipe_key", "reverse_sweep",
+           "write_recipe"]
 
 _OPT = "-Og"
 """gcc's optimisation for these functions: as fast as ``-O1`` and 3-15 times quicker to compile
@@ -51,29 +35,6 @@ class Library:
 
     path: pathlib.Path
     functions: dict[str, ca.Function]
-
-
-@functools.lru_cache(maxsize=1)
-def _cpu() -> str:
-    """This CPU as the recipes know it: its model and flags from ``/proc/cpuinfo`` (what
-    ``gcc -march=native`` compiles for; reading them is 20 ms quicker than asking gcc), else the
-    target gcc names."""
-    try:
-        lines = pathlib.Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        return _native_target()
-    wanted = [line for line in lines if line.startswith(("model name", "flags"))][:2]
-    return " | ".join(wanted) if len(wanted) == 2 else _native_target()
-
-
-def _recipe_prefix() -> str:
-    return f"casadi {ca.CasadiMeta.version()}; {_OPT}; {_cpu()}"
-
-
-def _key(fun: ca.Function, with_jacobian: bool, reverse: bool) -> str:
-    recipe = (f"casadi {ca.CasadiMeta.version()}; {_OPT}; {_native_target()}; jacobian {with_jacobian}; "
-              f"reverse {reverse}")
-    return hashlib.sha256((recipe + "\n" + fun.serialize()).encode()).hexdigest()
 
 
 def reverse_sweep(fun: ca.Function) -> ca.Function:
@@ -106,76 +67,37 @@ def compiled(fun: ca.Function, with_jacobian: bool = False, reverse: bool = Fals
     """``fun`` (an SX function) compiled with gcc into the kernel cache and loaded: ``fun`` and
     (``reverse``) ``<name>_vjp``; with ``with_jacobian`` the loaded ``fun`` finds its Jacobian in
     its library.  Raises :class:`~dynamics.errors.CompileError` where gcc is missing or fails."""
-    index = _default_cache_dir() / f"index-{fun.name()}-{_key(fun, with_jacobian, reverse)}"
-    library = _existing(index.parent, _read(index))
-    if library is None:
-        library = compiled_bundle(_members(fun, with_jacobian, reverse), fun.name(), opt=_OPT)
-        _write(index, library.name)
+    library = indexed_library(fun.name(), [fun], _OPT,
+                              lambda: compiled_bundle(_members(fun, with_jacobian, reverse), fun.name(), opt=_OPT),
+                              f"jacobian {with_jacobian}; reverse {reverse}")
     names = [fun.name()] + ([f"{fun.name()}_vjp"] if reverse else [])
     return Library(library, load(library, names))
 
 
 def recipe_key(parts: Sequence[object], modules: Sequence[str]) -> str:
-    """SHA-256 of ``parts`` (their ``repr``; bytes as they are) and of the source of ``modules``
-    (every ``.py`` file of a package), with CasADi's version, the flag and the CPU target."""
-    digest = hashlib.sha256(_recipe_prefix().encode())
-    for part in parts:
-        digest.update(part if isinstance(part, bytes) else repr(part).encode())
-    for module in modules:
-        spec = importlib.util.find_spec(module)
-        if spec is None or spec.origin is None:
-            raise ImportError(f"recipe_key: no source for module {module}")
-        origin = pathlib.Path(spec.origin)
-        files = sorted(origin.parent.glob("*.py")) if origin.name == "__init__.py" else [origin]
-        for file in files:
-            digest.update(file.read_bytes())
-    return digest.hexdigest()
+    """:func:`dynamics.codegen.recipe_key` of ``parts`` and ``modules`` at this module's flag."""
+    return codegen.recipe_key(parts, modules, _OPT)
 
 
-def read_recipe(name: str, key: str) -> dict[str, Any] | None:
-    """The recipe ``name`` of ``key``: ``{"libraries": {function: path}, "meta": {...}}``, where
-    its file and every library it names exist."""
-    text = _read(_default_cache_dir() / f"recipe-{name}-{key}.json")
-    try:
-        recipe = json.loads(text) if text else None
-    except json.JSONDecodeError:
-        return None
-    if not isinstance(recipe, dict) or not isinstance(recipe.get("libraries"), dict):
-        return None
-    paths = {function: _existing(_default_cache_dir(), file) for function, file in recipe["libraries"].items()}
-    if any(path is None for path in paths.values()):
-        return None
-    return {"libraries": paths, "meta": recipe.get("meta", {})}
-
-
-def write_recipe(name: str, key: str, libraries: dict[str, pathlib.Path], meta: dict[str, Any]) -> None:
-    """Record the recipe ``name`` of ``key``: its functions' libraries and ``meta`` (JSON)."""
-    _write(_default_cache_dir() / f"recipe-{name}-{key}.json",
-           json.dumps({"libraries": {function: path.name for function, path in libraries.items()}, "meta": meta}))
-
-
-def _read(path: pathlib.Path) -> str:
-    try:
-        return path.read_text().strip()
-    except OSError:
-        return ""
-
-
-def _existing(folder: pathlib.Path, name: str) -> pathlib.Path | None:
-    """``folder/name`` where ``name`` is a plain file name and the file exists."""
-    if not name or pathlib.Path(name).name != name:
-        return None
-    path = folder / name
-    return path if path.is_file() else None
-
-
-def _write(path: pathlib.Path, text: str) -> None:
-    """Write ``text`` atomically (a reader sees the old file, none, or the new one); an
-    unwritable cache only costs the next build the generation."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=".tmp-", delete=False) as handle:
-            handle.write(text)
-        os.replace(handle.name, path)
-    except OSError:
-        return
+def recipe_functions(name: str, parts: Sequence[object], modules: Sequence[str],
+                     build: Callable[[], list[ca.Function]]) -> dict[str, ca.Function]:
+    """The functions ``build`` makes, each :func:`compiled` (itself where gcc is missing or
+    fails), by name; found by the recipe ``name`` of ``parts`` and ``modules``
+    (:func:`recipe_key`) without calling ``build`` where the kernel cache has them."""
+    key = recipe_key(parts, modules)
+    found = read_recipe(name, key)
+    if found is not None:
+        return {function: load(path, [function])[function] for function, path in found["libraries"].items()}
+    functions: dict[str, ca.Function] = {}
+    libraries: dict[str, pathlib.Path] = {}
+    for fun in build():
+        try:
+            library = compiled(fun)
+        except CompileError:
+            functions[fun.name()] = fun
+            continue
+        functions.update(library.functions)
+        libraries[fun.name()] = library.path
+    if len(libraries) == len(functions):
+        write_recipe(name, key, libraries, {})
+    return functions

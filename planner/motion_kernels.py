@@ -21,19 +21,17 @@ round-off (tests/test_planner.py compares them).
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
 
-from dynamics.errors import CompileError
 from dynamics.rig_symbolic import zero_momentum_dynamics
 from dynamics.robot import RobotModel
 from dynamics.simulate.compiled_loop import KernelCall
 from dynamics.suspension import SuspensionArm
 from dynamics.symbolic import SymbolicModel, configuration_rate
-from planner.compiled import compiled, load, read_recipe, recipe_key, write_recipe
+from planner.compiled import recipe_functions
 
 __all__ = ["MotionKernel", "SuspensionKernel", "motion_kernel", "suspension_kernel"]
 
@@ -45,28 +43,6 @@ _SUSPENSION: dict[int, tuple[Any, SuspensionKernel]] = {}
 
 _MODULES = ("planner.motion_kernels", "planner.compiled", "dynamics.rig_symbolic", "dynamics.symbolic")
 """The modules the functions' graphs are built by (their source enters the recipes' keys)."""
-
-
-def _functions(name: str, parts: list[object], build: Callable[[], list[ca.Function]]) -> dict[str, ca.Function]:
-    """The functions ``build`` makes, compiled (each itself where gcc is missing or fails), found
-    by the recipe ``name`` of ``parts`` without building them where the kernel cache has it."""
-    key = recipe_key(parts, _MODULES)
-    found = read_recipe(name, key)
-    if found is not None:
-        return {function: load(path, [function])[function] for function, path in found["libraries"].items()}
-    functions: dict[str, ca.Function] = {}
-    libraries: dict[str, Path] = {}
-    for fun in build():
-        try:
-            library = compiled(fun)
-        except CompileError:
-            functions[fun.name()] = fun
-            continue
-        functions.update(library.functions)
-        libraries[fun.name()] = library.path
-    if len(libraries) == len(functions):
-        write_recipe(name, key, libraries, {})
-    return functions
 
 
 class _Batched:
@@ -98,7 +74,7 @@ class MotionKernel:
         self.robot = robot
         parts: list[object] = [robot.with_gravity(0.0).saveToString(), robot.arm_q_indices.tolist(),
                                robot.arm_v_indices.tolist(), robot.gimbal_frames, robot.floating]
-        functions = _functions("sample_motion", parts, lambda: self._build(robot))
+        functions = recipe_functions("sample_motion", parts, _MODULES, lambda: self._build(robot))
         self._sample = _Batched(functions["sample_motion"])
         self._gimbals = _Batched(functions["sample_gimbals"])
         self.n_wires = len(robot.gimbal_frames)
@@ -138,7 +114,7 @@ class SuspensionKernel:
 
     def __init__(self, arm: SuspensionArm):
         parts: list[object] = [arm.model.saveToString(), arm.frame_names]
-        self._efforts = _Batched(_functions("suspension_efforts", parts, lambda: [self._build(arm)])[
+        self._efforts = _Batched(recipe_functions("suspension_efforts", parts, _MODULES, lambda: [self._build(arm)])[
             "suspension_efforts"])
 
     @staticmethod

@@ -1,5 +1,6 @@
 """The compiled-kernel cache: compiled equals SX, one library per function, safe when two
-processes compile at once, a line on stderr for every compile and none for a cache hit."""
+processes compile at once, a line on stderr for every compile and none for a cache hit, found
+again by its graph without generating C, and recipes that hold while their sources do."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ import numpy as np
 import pytest
 from test_symbolic import _assert_close, _random_states, build_dual_arm, build_planar_two_link
 
-from dynamics.codegen import compile_function, compiled_bundle, compiled_library
+from dynamics import codegen
+from dynamics.codegen import compile_function, compiled_bundle, compiled_library, read_recipe, recipe_key, write_recipe
 from dynamics.errors import CompileError
 from dynamics.symbolic import SymbolicModel
 
@@ -151,3 +153,46 @@ def test_the_environment_names_the_default_cache(tmp_path: pathlib.Path, monkeyp
     monkeypatch.setenv("SPACEBED_CACHE", str(tmp_path / "elsewhere"))
     assert compiled_library(_tiny("placed")).parent == tmp_path / "elsewhere"
     assert os.listdir(tmp_path) == ["elsewhere"]
+
+
+def test_an_equal_graph_finds_its_library_without_generating_c(tmp_path: pathlib.Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """The index names a library by its graph: a function built again finds it without C being
+    generated; another function (one constant changed) is not handed it."""
+    path = compiled_library(_tiny("indexed"), cache_dir=tmp_path)
+    generated: list[str] = []
+
+    def generate(functions: list[ca.Function], file_stem: str) -> str:
+        generated.append(file_stem)
+        return real(functions, file_stem)
+    real = codegen._generate_c_source
+    monkeypatch.setattr(codegen, "_generate_c_source", generate)
+    assert compiled_library(_tiny("indexed"), cache_dir=tmp_path) == path
+    assert generated == []
+    x = ca.SX.sym("x", 3)
+    other = compiled_library(ca.Function("indexed", [x], [ca.sin(x) * ca.sumsqr(x) + 1.0]), cache_dir=tmp_path)
+    assert generated == ["indexed"] and other != path
+    np.testing.assert_allclose(ca.external("indexed", str(other))([0.1, 0.2, 0.3]).full().ravel(),
+                               _tiny("indexed")([0.1, 0.2, 0.3]).full().ravel() + 1.0, rtol=0.0, atol=1e-15)
+    path.unlink()
+    assert compiled_library(_tiny("indexed"), cache_dir=tmp_path) == path and path.is_file()
+
+
+def test_a_recipe_holds_while_its_sources_and_libraries_do(tmp_path: pathlib.Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A recipe's key covers the source of the modules that build its graphs: editing one gives
+    another key; a recipe whose library is gone reads as none."""
+    module = tmp_path / "recipe_source.py"
+    module.write_text("SCALE = 1.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    key = recipe_key(["model"], ["recipe_source"], "-O1")
+    assert recipe_key(["model"], ["recipe_source"], "-O1") == key
+    assert recipe_key(["other model"], ["recipe_source"], "-O1") != key
+    assert recipe_key(["model"], ["recipe_source"], "-O3") != key
+    library = compiled_library(_tiny("recipe"), cache_dir=tmp_path / "cache")
+    write_recipe("recipe", key, {"recipe": library}, {"steps": 10}, tmp_path / "cache")
+    assert read_recipe("recipe", key, tmp_path / "cache") == {"libraries": {"recipe": library}, "meta": {"steps": 10}}
+    module.write_text("SCALE = 2.0\n")
+    assert recipe_key(["model"], ["recipe_source"], "-O1") != key
+    library.unlink()
+    assert read_recipe("recipe", key, tmp_path / "cache") is None

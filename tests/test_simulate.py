@@ -1,5 +1,9 @@
 """Forward simulation: invariants in 0 g, the paper's central claim on the ideal rig, bad input."""
 
+import pathlib
+import subprocess
+import sys
+import textwrap
 from dataclasses import fields, replace
 
 import numpy as np
@@ -18,8 +22,13 @@ from dynamics.simulate import (
     simulate_ground,
     simulate_space,
 )
+from dynamics.simulate.integrator import rk4_step
+from dynamics.simulate.ops import NUMPY
+from dynamics.tension_response import predicted_tension
 from dynamics.testbed import suspension_for
-from dynamics.wires import gimbal_positions
+from dynamics.wires import gimbal_positions, tension_loop_rates
+
+REPOSITORY = pathlib.Path(__file__).resolve().parents[1]
 
 MOMENTUM_REL_TOL = 1e-8
 ENERGY_REL_TOL = 1e-8
@@ -369,3 +378,118 @@ def test_bad_rig_values_name_the_field():
     with pytest.raises(ValueError, match=r"ServoLaw.kp has shape \(3,\): expected \(4,\), one per suspension joint"):
         simulate_ground(robot, rig, suspension_for(robot, rig), lambda t, q, v: np.zeros(2), (0.0, 0.01),
                         robot.neutral(), np.zeros(2), rig_values=short)
+
+
+def _stops_mid_block(case):
+    """A ground run that stops inside a block of rig samples: its robot, torques, span and recording."""
+    if case == "reference fails":   # the suspension arms lose the gimbals at 0.70 s
+        robot = space_robot()
+        grid = np.arange(0.0, 1.0 + 1e-9, 1e-3)
+        amplitude = 10.0 * np.resize([3.0, 3.0, 2.0, 1.0, 1.0, 1.0], 12)
+        return robot, TorqueSeries(grid, amplitude * np.cos(2 * np.pi * 0.3 * grid[:, None])), 1.0, 7
+    robot = two_link_arm()           # torques of 1e300 N·m from 15.5 ms
+    grid = np.arange(0.0, 0.1 + 1e-9, 1e-3)
+    return robot, TorqueSeries(grid, np.where(grid[:, None] > 0.0155, 1e300, 0.0) * np.ones(2)), 0.1, 1
+
+
+@pytest.mark.parametrize("case", ["reference fails", "state blows up"])
+def test_a_ground_run_stopping_inside_a_block_of_samples_stops_as_numeric(case):
+    robot, tau, end, every = _stops_mid_block(case)
+    rig = RigParams()
+    q0 = _dual_arm_start(robot) if robot.floating else robot.neutral()
+    runs = [simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, end), q0, np.zeros(robot.model.nv),
+                            record_every=every, backend=backend) for backend in ("compiled", "numeric")]
+    _assert_backends_agree(*runs)
+    expected = ("t = 0.700 s: suspension reference failed" if case == "reference fails"
+                else "state became non-finite at t = 0.0170 s")
+    assert runs[0].status is Status.FAILED and runs[0].message.startswith(expected)
+
+
+def test_where_only_the_compiled_ik_leaves_the_suspension_range_the_numeric_ik_decides(monkeypatch):
+    """A sample whose compiled IK is flagged out of range while the numeric IK reaches it (a point on
+    a range's edge, within round-off) is taken with the numeric IK's reference, and the run goes on."""
+    import dynamics.simulate.ground_compiled as ground_compiled
+
+    robot = fixed_base_robot()
+    rig = RigParams()
+    grid = np.arange(0.0, 0.3 + 1e-9, 1e-3)
+    tau = TorqueSeries(grid, _cosine_torques(12, grid))
+
+    def run():
+        return simulate_ground(robot, rig, suspension_for(robot, rig), tau, (0.0, 0.3), _dual_arm_start(robot),
+                               np.zeros(12), record_every=1)
+    plain = run()
+    reachable, flagged = ground_compiled._Rows.reachable, []
+
+    def edge_at_the_fourth_sample(self, ik, ik_plus, ik_minus):
+        within = reachable(self, ik, ik_plus, ik_minus)
+        if not flagged and within.size > 3:
+            flagged.append(True)
+            within[3] = False
+        return within
+    monkeypatch.setattr(ground_compiled._Rows, "reachable", edge_at_the_fourth_sample)
+    decided = run()
+    assert flagged and decided.ok
+    _assert_backends_agree(decided, plain)
+
+
+def test_compiled_ground_kernels_load_in_a_new_process_without_building_their_graphs():
+    """The kernels' recipe (their models' fingerprint, the source that builds them) names their
+    cached library: a process that cannot build the graphs still gets them and runs the rig."""
+    robot, rig = two_link_arm(), RigParams()
+    ground_kernels(robot, rig, suspension_for(robot, rig), False, 10)
+    script = textwrap.dedent("""
+        import numpy as np
+        import dynamics.simulate.kernels as kernels
+        from dynamics.params import RigParams
+        from dynamics.robot import two_link_arm
+        from dynamics.simulate import TorqueSeries, simulate_ground
+        from dynamics.testbed import suspension_for
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("built a graph")
+        kernels.ground_functions = refuse
+        robot, rig = two_link_arm(), RigParams()
+        grid = np.arange(0.0, 0.05 + 1e-9, 1e-3)
+        run = simulate_ground(robot, rig, suspension_for(robot, rig), TorqueSeries(grid, np.ones((grid.size, 2))),
+                              (0.0, 0.05), robot.neutral(), np.zeros(2))
+        assert run.ok, run.message
+    """)
+    done = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-c", script], cwd=REPOSITORY,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def _stepped_tension(loop, nominal, t, payout):
+    """The tension servos' states stepped sample by sample with the simulator's RK4, the pay-out
+    interpolated linearly within each step."""
+    state, tension = np.zeros((2, payout.shape[1])), [nominal - loop.sensor_bias_N]
+    for k in range(t.size - 1):
+        def rate(time, s, k=k):
+            fraction = (time - t[k]) / (t[k + 1] - t[k])
+            return np.stack(tension_loop_rates(loop, s[0], s[1], payout[k] + fraction * (payout[k + 1] - payout[k])))
+        state = rk4_step(rate, t[k], state, t[k + 1] - t[k], False, NUMPY)
+        tension.append(nominal - loop.sensor_bias_N + state[0])
+    return np.array(tension)
+
+
+def test_the_predicted_tension_is_the_servos_rk4_stepped_sample_by_sample():
+    loop = TensionLoopParams(natural_frequency_hz=6.5, damping_ratio=0.2, effective_mass_kg=0.3,
+                             pulley_friction_N=1.2, sensor_bias_N=0.2)
+    t = np.arange(2001) * (2.0 / 2000)
+    payout = 0.05 * np.sin(2 * np.pi * np.outer(t, [0.3, 0.7, 1.1])) + 1e-3 * np.cos(40.0 * t)[:, None]
+    nominal = np.array([100.0, 60.0, 80.0])
+    predicted = predicted_tension(loop, nominal, t, payout)
+    np.testing.assert_allclose(predicted, _stepped_tension(loop, nominal, t, payout), rtol=0.0, atol=1e-11)
+    assert np.ptp(predicted - nominal, axis=0).min() > 0.1   # the pay-out really moved the tensions (N)
+
+
+def test_under_a_steady_pay_out_the_tension_settles_at_the_residual_friction():
+    loop = TensionLoopParams()
+    t = np.arange(5001) * 1e-3
+    payout = np.full((t.size, 2), [0.02, -0.05])
+    tension = predicted_tension(loop, np.array([90.0, 90.0]), t, payout)
+    steady = 90.0 - loop.sensor_bias_N + loop.residual_friction_N * np.tanh(payout[-1] / loop.friction_velocity_m_s)
+    np.testing.assert_allclose(tension[-1], steady, rtol=0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="t must be a uniform grid"):
+        predicted_tension(loop, np.array([90.0, 90.0]), t ** 1.5, payout)

@@ -25,8 +25,9 @@ Backends (argument ``backend``):
   rebuilt with the CasADi twin of the models (:mod:`.kernels`) and compiled to C
   with gcc (cached by hash; the first run of a new model compiles for a few
   seconds), called through CasADi's buffers (:mod:`.compiled_loop`).  With a
-  :class:`TorqueSeries` one compiled call integrates a whole chunk of steps (one
-  10 ms rig sample on the ground, 10 steps in space); a torque callable
+  :class:`TorqueSeries` one compiled call integrates a whole chunk of steps (on the
+  ground a block of 10 ms rig samples, the reference the rig takes at each sample
+  computed inside the kernel (:mod:`.rig_sample`); 10 steps in space); a torque callable
   ``tau(t, q, v)`` is still called at every step with the current state, one
   compiled step per call.  It equals the numeric backend to round-off (about
   1e-12; tests/test_simulate.py checks 1e-9).  Without gcc it warns and runs
@@ -50,7 +51,8 @@ events, recorder), :mod:`.space`, :mod:`.ground` (the simulators),
 during a run), :mod:`.suspension_servo` (the suspension servo law), :mod:`.wire_modes`
 (a wire's tension and tension servo), :mod:`.motor_law` (what the DD motors apply),
 :mod:`.ops` (NumPy and CasADi operations of the shared formulas), :mod:`.ground_graph`
-(the rig's CasADi graphs), :mod:`.ground_compiled` (the rig's compiled loop).
+(the rig's CasADi graphs), :mod:`.rig_sample` (rig samples chained in one graph),
+:mod:`.ground_compiled` (the rig's compiled loop).
 """
 
 from dynamics.simulate.ground import simulate_ground

@@ -4,7 +4,8 @@ A kernel (:mod:`dynamics.simulate.kernels`) is a compiled library loaded with
 ``casadi.external``; :class:`KernelCall` binds NumPy arrays to its inputs and outputs
 once (``Function.buffer()``), so a call is one trigger with no conversion (a plain
 CasADi call from Python costs 20-50 µs, more than a 10-step chunk of the space robot
-computes).  :func:`run_kernels` steps a simulation chunk by chunk and records it.
+computes).  :func:`run_kernels` steps a simulation chunk by chunk and records it (in space;
+on the ground with a torque callable, one step a call).
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ def simulate_ground(robot: RobotModel, rig: RigParams, suspension_arms: Sequence
     - ``suspension_arms``: one per arm, in wire order (wire k hangs from arm k // 2,
       point k % 2 + 1).
     - ``tensions_N``: the tension servos' set-points (nw,) in N; default the constant
-      gravity-cancelling solution (:func:`dynamics.wires.constant_tensions`).
+      gravity-cancelling solution (:func:`default_tensions`).
     - ``schedule``: suspension-joint references at the rig's sampling period; None:
       the rig computes them every sample from the measured arm (IK of the gimbals,
       their rate, and a backward difference for the acceleration), as the paper's DSP.
@@ -88,8 +88,7 @@ def run_rig(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[Suspens
     if len(suspension_arms) * 2 != nw:
         raise ValueError(f"{len(suspension_arms)} suspension arms given: the robot has {nw} wires, "
                          f"two per suspension arm")
-    nominal = (constant_tensions(robot, rig.gravity_m_s2).tensions_N if tensions_N is None
-               else np.asarray(tensions_N, dtype=float))
+    nominal = default_tensions(robot, rig.gravity_m_s2) if tensions_N is None else np.asarray(tensions_N, dtype=float)
     if nominal.shape != (nw,):
         raise ValueError(f"tensions_N has shape {nominal.shape}: expected ({nw},)")
     if ideal and changes:
@@ -115,6 +114,22 @@ def run_rig(robot: RobotModel, rig: RigParams, suspension_arms: Sequence[Suspens
     else:
         failure = _run_numeric(rhs, timeline, torque, grid, x, dt, schedule, recorder, per_sample)
     return recorder, failure, susp
+
+
+_DEFAULT_TENSIONS: dict[tuple[str, tuple[str, ...], tuple[str, ...], float], np.ndarray] = {}
+_DEFAULT_TENSIONS_KEPT = 16
+"""Robots whose default tensions a process keeps (the oldest is dropped)."""
+
+
+def default_tensions(robot: RobotModel, gravity_m_s2: float) -> np.ndarray:
+    """The gravity-cancelling constant tensions (nw,) N of ``robot`` in ``gravity_m_s2`` m/s²
+    (:func:`dynamics.wires.constant_tensions`), computed once per model and gravity in a process."""
+    key = (robot.model.saveToString(), robot.arm_joint_names, robot.gimbal_frames, float(gravity_m_s2))
+    if key not in _DEFAULT_TENSIONS:
+        if len(_DEFAULT_TENSIONS) >= _DEFAULT_TENSIONS_KEPT:
+            _DEFAULT_TENSIONS.pop(next(iter(_DEFAULT_TENSIONS)))
+        _DEFAULT_TENSIONS[key] = constant_tensions(robot, gravity_m_s2).tensions_N
+    return _DEFAULT_TENSIONS[key].copy()
 
 
 def _run_numeric(rhs: GroundRhs, timeline: RigTimeline, torque: TorqueCallable, grid: np.ndarray, x: np.ndarray,

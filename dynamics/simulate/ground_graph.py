@@ -20,10 +20,9 @@ import casadi as ca
 from dynamics.robot import RobotModel
 from dynamics.simulate.layout import StateLayout
 from dynamics.simulate.motor_law import MotorLaw
-from dynamics.simulate.numeric import IK_DIFFERENCE_STEP_S
 from dynamics.simulate.ops import CASADI
 from dynamics.simulate.rig_values import RigValues
-from dynamics.simulate.suspension_servo import reference_at
+from dynamics.simulate.suspension_servo import IK_DIFFERENCE_STEP_S, reference_at
 from dynamics.suspension import SuspensionArm
 from dynamics.symbolic import SymbolicModel, configuration_rate
 from dynamics.symbolic.spatial import solve_symmetric
@@ -32,7 +31,7 @@ RATE_INPUTS = ("x", "drive", "since", "r", "r_dot", "r_ddot", "nominal", "rig")
 """Inputs of the rig's RHS: state, arm torques (or prescribed arm accelerations), time since
 the rig sample (s), sampled suspension reference, tension set-points (nw,) N, rig values."""
 OBSERVE_OUTPUTS = ("ik", "ik_plus", "ik_minus", "gimbal", "suspension", "tension", "length", "inclination",
-                   "rig_force")
+                   "rig_force", "momentum", "kinetic_energy")
 """Outputs of the observation (:class:`dynamics.simulate.kernels.GroundKernels`)."""
 
 
@@ -56,11 +55,10 @@ def _gimbal_kinematics(robot: RobotModel, twin: SymbolicModel, q: ca.SX, v: ca.S
     return points, jacobians
 
 
-def _acceleration(robot: RobotModel, gravity_twin: SymbolicModel, q: ca.SX, v: ca.SX, drive: ca.SX,
-                  force: ca.SX, prescribed: bool, motors: MotorLaw) -> ca.SX:
+def _acceleration(robot: RobotModel, gravity_twin: SymbolicModel, zero_g: SymbolicModel, q: ca.SX, v: ca.SX,
+                  drive: ca.SX, force: ca.SX, prescribed: bool, motors: MotorLaw) -> ca.SX:
     """The robot's acceleration (nv,) on the rig (:class:`dynamics.simulate.numeric.RobotDynamics`),
-    the DD motors applying ``motors``' torques for the commanded ``drive``."""
-    zero_g = SymbolicModel(robot.with_gravity(0.0))
+    the DD motors applying ``motors``' torques for the commanded ``drive``; ``zero_g``: the twin in 0 g."""
     if prescribed:
         a = full_torque(robot, drive)
         if not robot.floating:
@@ -84,8 +82,8 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
                      arms: Sequence[SuspensionArm], ideal: bool, prescribed: bool,
                      tag: str) -> tuple[ca.Function, ca.Function]:
     """The rig's RHS (:data:`RATE_INPUTS`) -> ẋ and its observation (x, nominal, rig) ->
-    :data:`OBSERVE_OUTPUTS`.  The ideal rig ignores the references and the rig values but the
-    DD motors' law."""
+    :data:`OBSERVE_OUTPUTS` (:class:`dynamics.simulate.kernels.GroundKernels`).  The ideal rig
+    ignores the references and the rig values but the DD motors' law."""
     layout = StateLayout(robot.model.nq, robot.model.nv, len(robot.gimbal_frames), 4 * len(arms), ideal)
     nv, nw, ns4 = layout.nv, layout.nw, layout.ns4
     x = ca.SX.sym("x", layout.size)
@@ -98,7 +96,7 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
     values = RigValues.of_vector(rig, nw, ns4, n_arm)
     _, _, modes, motors = values.complete()
     q, v = x[layout.q], x[layout.v]
-    gravity_twin = SymbolicModel(robot.with_gravity(gravity_m_s2))
+    gravity_twin, zero_g = SymbolicModel(robot.with_gravity(gravity_m_s2)), SymbolicModel(robot.with_gravity(0.0))
     g_W, jac = _gimbal_kinematics(robot, gravity_twin, q, v)
     g_dot = [ca.mtimes(j, v) for j in jac]
     if ideal:
@@ -128,7 +126,7 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
         force = force + ca.mtimes(jac[k].T, ca.fmax(tension[k], 0.0) * unit)
 
     parts = [configuration_rate(robot.floating, q, v),
-             _acceleration(robot, gravity_twin, q, v, drive, force, prescribed, motors)]
+             _acceleration(robot, gravity_twin, zero_g, q, v, drive, force, prescribed, motors)]
     if not ideal:
         y_dot, w_dot = modes.rates(values.loops, servo_states[0::2], servo_states[1::2], ca.vertcat(*payouts),
                                    tanh=ca.tanh)
@@ -149,7 +147,8 @@ def ground_functions(robot: RobotModel, gravity_m_s2: float, suspension_height_m
     outputs = [ik(g_W), ik([g + eps * gd for g, gd in zip(g_W, g_dot)]),
                ik([g - eps * gd for g, gd in zip(g_W, g_dot)]), ca.horzcat(*g_W), ca.horzcat(*s_W),
                tension, ca.vertcat(*lengths), ca.vertcat(*inclinations),
-               (force - gravity_twin.gravity()(q))[arm_rows]]
+               (force - gravity_twin.gravity()(q))[arm_rows], zero_g.centroidal_momentum()(q, v),
+               0.5 * ca.dot(v, ca.mtimes(zero_g.crba()(q), v))]
     observe = ca.Function(f"{tag}_observe", [x, nominal, rig], [ca.cse(o) for o in outputs],
                           ["x", "nominal", "rig"], list(OBSERVE_OUTPUTS))
     return rate, observe

@@ -25,17 +25,13 @@ from dynamics.robot import RobotModel
 from dynamics.simulate.layout import StateLayout
 from dynamics.simulate.ops import NUMPY
 from dynamics.simulate.rig_values import RigValues
-from dynamics.simulate.suspension_servo import ServoLaw, reference_at
+from dynamics.simulate.suspension_servo import IK_DIFFERENCE_STEP_S, ServoLaw, measured_reference, reference_at
 from dynamics.suspension import SuspensionArm
 from dynamics.wires import WireGeometry, wire_geometry
 
 Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Suspension-joint reference ``(r, ṙ, r̈)``, each (4·ns,), as sampled; it advances inside
 the sample (:func:`dynamics.simulate.suspension_servo.reference_at`)."""
-
-IK_DIFFERENCE_STEP_S = 1e-6
-"""Step (s) of the central difference of the suspension IK along the gimbal velocity, in
-the rig's measured references (both backends)."""
 
 
 class RobotDynamics:
@@ -240,18 +236,17 @@ class GroundRhs:
         return np.concatenate(parts)
 
     def measured_reference(self, x: np.ndarray, previous_rate: np.ndarray | None) -> Reference:
-        """The reference the rig measures (as the paper's DSP): the IK of the gimbals, its
-        rate by a central difference along their velocity (step :data:`IK_DIFFERENCE_STEP_S`),
-        and the backward difference of that rate over one sample (zero without ``previous_rate``);
-        raises the IK's ValueError where a suspension point is out of reach."""
+        """The reference the rig measures at a sample at state ``x``
+        (:func:`dynamics.simulate.suspension_servo.measured_reference`; ``previous_rate`` None at
+        the first sample); raises the IK's ValueError where a suspension point is out of reach."""
         lay = self.layout
         g_W, jac = self.gimbals(x[lay.q])
         g_dot = np.einsum("kiv,v->ki", jac, x[lay.v])
         eps = IK_DIFFERENCE_STEP_S
-        r = self.susp.ik(g_W)
-        r_dot = (self.susp.ik(g_W + eps * g_dot) - self.susp.ik(g_W - eps * g_dot)) / (2 * eps)
-        r_ddot = np.zeros(lay.ns4) if previous_rate is None else (r_dot - previous_rate) / self.rig.sample_period_s
-        return r, r_dot, r_ddot
+        first = previous_rate is None
+        return measured_reference(self.susp.ik(g_W), self.susp.ik(g_W + eps * g_dot), self.susp.ik(g_W - eps * g_dot),
+                                  np.zeros(lay.ns4) if first else previous_rate, float(first),
+                                  self.rig.sample_period_s)
 
     def row(self, x: np.ndarray, reference_q: np.ndarray | None) -> dict[str, np.ndarray]:
         """The recorded rig series at ``x`` (:class:`dynamics.simulate.results.GroundResult`),

@@ -100,7 +100,7 @@ RIG_SERIES = ("suspension_q", "suspension_ref", "following_error", "wire_tension
 
 class Recorder:
     """Rows of the recorded steps (every ``every``-th), with momentum and kinetic energy
-    (none where ``dyn`` is None)."""
+    (none where ``dyn`` is None), kept in blocks of rows."""
 
     def __init__(self, dyn: RobotDynamics | None, every: int):
         if every < 1:
@@ -115,18 +115,33 @@ class Recorder:
         self.steps = k
         if k % self.every:
             return
-        row = dict(t=np.array(t), q=q, v=v, tau=tau, **extra)
-        if self.dyn is not None:
-            momentum, energy = self.dyn.momentum_and_energy(q, v)
-            row.update(momentum=momentum, kinetic_energy=np.array(energy))
-        for name, value in row.items():
-            self.rows.setdefault(name, []).append(np.array(value, dtype=float))
+        self.record_block(k, np.array([t]), np.array(q, dtype=float)[None], np.array(v, dtype=float)[None],
+                          np.array(tau, dtype=float)[None],
+                          **{name: np.array(value, dtype=float)[None] for name, value in extra.items()})
+
+    def record_block(self, last_step: int, t: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                     **extra: np.ndarray) -> None:
+        """Steps up to ``last_step`` reached: record the rows (m, ...) of ``m`` recorded steps at
+        times ``t`` (m,) s, kept as they are (arrays that nothing writes to later: not views of a
+        kernel's buffers); ``momentum`` (m, 6) and ``kinetic_energy`` (m,) among ``extra`` are
+        taken as given (with ``dyn``; computed per row where absent)."""
+        self.steps = last_step
+        rows = dict(t=t, q=q, v=v, tau=tau, **extra)
+        if self.dyn is None:
+            rows.pop("momentum", None)
+            rows.pop("kinetic_energy", None)
+        elif "momentum" not in rows:
+            pairs = [self.dyn.momentum_and_energy(q_i, v_i) for q_i, v_i in zip(q, v)]
+            rows.update(momentum=np.array([pair[0] for pair in pairs]),
+                        kinetic_energy=np.array([pair[1] for pair in pairs]))
+        for name, value in rows.items():
+            self.rows.setdefault(name, []).append(np.asarray(value, dtype=float))
 
     def series(self, name: str) -> np.ndarray:
         """The recorded series ``name``, one row a recorded step."""
         if name not in self.rows:
             raise KeyError(f"series {name!r} was not recorded; recorded: {', '.join(self.rows)}")
-        return np.array(self.rows[name])
+        return np.concatenate(self.rows[name])
 
     def result(self, failure: str, robot: RobotModel) -> SimulationResult:
         """The space result; ``failure``: why the simulation stopped ("" if it reached the end)."""

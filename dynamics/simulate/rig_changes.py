@@ -90,6 +90,10 @@ class RigTimeline:
         """Whether a change takes effect at step ``k``."""
         return k in self._due
 
+    def next_due(self, k: int) -> int | None:
+        """The first step after ``k`` at which a change takes effect (None: none)."""
+        return min((step for step in self._due if step > k), default=None)
+
     def advance(self, k: int, x: np.ndarray, layout: StateLayout) -> np.ndarray:
         """The state after the changes due at step ``k`` (the servo states shifted so that every
         wire's true tension is continuous); :attr:`values` and :attr:`nominal_N` then those in effect."""

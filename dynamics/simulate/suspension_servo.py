@@ -10,7 +10,8 @@ The rig's controller samples its reference ``(r_k, ṙ_k, r̈_k)`` every 10 ms a
 advance inside the sample (:func:`reference_at`): ``r(τ) = r_k + ṙ_k τ + ½ r̈_k τ²``,
 ``ṙ(τ) = ṙ_k + r̈_k τ``, ``r̈`` held, τ the time since the sample.  A position held over
 the sample while its rate is fed forward would pull each suspension point back to where
-its gimbal was at the last sample.
+its gimbal was at the last sample.  Without a schedule the rig measures its reference at each
+sample (:func:`measured_reference`), as the paper's DSP.
 """
 
 from __future__ import annotations
@@ -23,12 +24,27 @@ import numpy as np
 from dynamics.params import RigParams
 from dynamics.simulate.ops import ArrayOps
 
+IK_DIFFERENCE_STEP_S = 1e-6
+"""Step (s) of the central difference of the suspension IK along the gimbal velocity, in
+the rig's measured references (both backends)."""
+
 
 def reference_at(reference: tuple[Any, Any, Any], since_s: Any) -> tuple[Any, Any, Any]:
     """The sampled reference ``(r, ṙ, r̈)`` (4·ns each) advanced by ``since_s`` (s after its
     sample): ``(r + ṙτ + ½r̈τ², ṙ + r̈τ, r̈)``; NumPy arrays or CasADi expressions."""
     r, r_dot, r_ddot = reference
     return r + since_s * (r_dot + 0.5 * since_s * r_ddot), r_dot + since_s * r_ddot, r_ddot
+
+
+def measured_reference(ik: Any, ik_plus: Any, ik_minus: Any, previous_rate: Any, first: Any,
+                       period_s: Any) -> tuple[Any, Any, Any]:
+    """The reference ``(r, ṙ, r̈)`` (4·ns each) the rig measures at a sample: ``r`` the IK of the
+    gimbals ``ik``, ``ṙ`` the central difference of the IK of the gimbals moved by
+    ±:data:`IK_DIFFERENCE_STEP_S` times their velocity (``ik_plus``, ``ik_minus``), ``r̈`` the
+    backward difference of ``ṙ`` from ``previous_rate`` (the last sample's) over ``period_s`` (s);
+    ``first`` 1 at the run's first sample (r̈ = 0), else 0.  NumPy arrays or CasADi expressions."""
+    rate = (ik_plus - ik_minus) / (2 * IK_DIFFERENCE_STEP_S)
+    return ik, rate, (1.0 - first) * ((rate - previous_rate) / period_s)
 
 
 @dataclass(frozen=True)
