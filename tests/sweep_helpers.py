@@ -1,5 +1,5 @@
-"""Task functions for the sandbox tests of ``test_sweep.py``: importable in a sandbox's child
-(the tests folder is on its path) and light, so that each fresh child starts fast."""
+"""Functions ``test_sweep.py`` runs elsewhere, in a sandbox's child or a Dask worker: importable
+there (the tests folder is on their path) and light, so that each fresh child starts fast."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import os
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 
 def sleep_for(seconds: float) -> float:
@@ -26,3 +27,10 @@ def crash_first_time(marker: str) -> str:
 def always_crash() -> None:
     """Exit with code 7 at once."""
     os._exit(7)
+
+
+def config_of(keys: list[str]) -> dict[str, Any]:
+    """This process's Dask settings of ``keys``."""
+    import dask
+
+    return {key: dask.config.get(key) for key in keys}

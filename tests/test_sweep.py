@@ -12,12 +12,13 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from dynamics.params import TensionLoopParams
 from planner.errors import InputError, ScenarioError
 from planner.sweep.jobs import Reference, TaskResult
 from planner.sweep.results import FIDELITY_KEYS, columns, read_rows
@@ -25,7 +26,7 @@ from planner.sweep.run import run_sweep
 from planner.sweep.sandbox import Sandbox
 from planner.sweep.spec import load_sweep
 from planner.sweep.tasks import expand
-from planner.sweep.truth import TruthDraw, TruthRange
+from planner.sweep.truth import TRUTH_KEYS, TruthDraw, TruthRange
 
 ROOT = Path(__file__).resolve().parent.parent
 DASK = Path(sys.executable).with_name("dask")
@@ -40,7 +41,7 @@ MIXED = (TWO_LINK + 'description = "two goals x two limit settings, one of which
 scenario refuses only for the combination: two rows ok, two rows error."""
 
 VERIFY = (TWO_LINK + 'description = "one plan replayed on three drawn rigs"\ntask = "verify"\nseed = 3\ncount = 3\n'
-          '[rig_truth]\ndeclared = true\n"tension_loop.natural_frequency_hz" = { relative = [-0.1, 0.1] }\n')
+          '[rig_truth]\ndeclared = true\nnatural_frequency_hz = { relative = [-0.1, 0.1] }\n')
 
 TIMING = ("build_time_s", "solve_time_s", "verify_time_s", "task_time_s")
 
@@ -70,12 +71,14 @@ BAD = [
     ('[random]\nduration = { low = 2.0, high = 3.0 }\n', "seed", None, "required"),
     ('count = 3\n', "count", 3, "identical tasks"),
     ('task = "verify"\n', "task", "verify", "[rig_truth]"),
-    ('seed = 1\n[rig_truth]\n"tension_loop.colour" = { relative = 0.1 }\n', 'rig_truth."tension_loop.colour"',
-     {"relative": 0.1}, "unknown key"),
-    ('seed = 1\n[rig_truth]\n"tension_loop.pulley_friction_N" = { relative = [-1.5, 0.1] }\n',
-     'rig_truth."tension_loop.pulley_friction_N".relative', [-1.5, 0.1], "above -1"),
-    ('seed = 1\n[rig_truth]\n"tension_loop.friction_compensation" = { absolute = 0.5 }\n',
-     'rig_truth."tension_loop.friction_compensation".absolute', 0.5, "must be in [0, 1]"),
+    ('seed = 1\n[rig_truth]\ncolour = { relative = 0.1 }\n', 'rig_truth."colour"', {"relative": 0.1},
+     "unknown key; allowed declared and the rig parameters natural_frequency_hz, "),
+    ('seed = 1\n[rig_truth]\n"suspension_arm.servo_bandwidth_hz" = { relative = 0.3 }\n',
+     'rig_truth."suspension_arm.servo_bandwidth_hz"', {"relative": 0.3}, "write suspension_servo_bandwidth_hz"),
+    ('seed = 1\n[rig_truth]\npulley_friction_N = { relative = [-1.5, 0.1] }\n',
+     'rig_truth."pulley_friction_N".relative', [-1.5, 0.1], "above -1"),
+    ('seed = 1\n[rig_truth]\nfriction_compensation = { absolute = 0.5 }\n',
+     'rig_truth."friction_compensation".absolute', 0.5, "must be in [0, 1]"),
     ('set = ["duration=3.0"]\n[grid]\nduration = [2.0]\n', 'grid."duration"', "duration", "already set in set"),
     ('set = ["knots=1"]\n', "set", ["knots=1"], "knots = 1"),
     ('time_limit_s = 0\n', "time_limit_s", 0, "out of range"),
@@ -105,6 +108,19 @@ def test_malformed_toml_and_a_missing_scenario_are_named(tmp_path: Path) -> None
     assert "dual-arm-reach" in caught.value.allowed
 
 
+def test_rig_truth_keys_are_spelled_as_trial_spells_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.cli import main
+    from planner.trial.rig_truth import KEYS
+
+    tension = {key for key, entry in TRUTH_KEYS.items() if entry.section == "tension_loop"}
+    assert tension == {f.name for f in fields(TensionLoopParams)} <= set(KEYS)
+    path = _sweep(tmp_path, TWO_LINK + 'description = "x"\nseed = 1\n[rig_truth]\n"tension_loop.sensor_bias_N" = 0.1\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2 and not (tmp_path / "out").exists()
+    error = capsys.readouterr().err
+    assert f'{path}: rig_truth."tension_loop.sensor_bias_N" = 0.1: write sensor_bias_N' in error
+    assert ", ".join(TRUTH_KEYS) in error
+
+
 def test_the_example_sweeps_are_valid() -> None:
     smoke = load_sweep(ROOT / "sweeps" / "smoke.toml")
     assert smoke.n_tasks == 4 and smoke.task == "plan+verify"
@@ -120,7 +136,7 @@ def test_tasks_cross_the_grid_zip_the_lists_and_share_each_draw_across_cases(tmp
     text = (TWO_LINK + 'description = "x"\nseed = 5\ncount = 3\n' + GOALS +
             '[grid]\nduration = [3.0, 4.0]\n[random]\nknots = { low = 20, high = 30 }\n'
             '"weights.effort" = { low = 0.5, high = 1.5, step = 0.25 }\n'
-            '[rig_truth]\n"tension_loop.sensor_bias_N" = { absolute = [-0.2, 0.1] }\n')
+            '[rig_truth]\nsensor_bias_N = { absolute = [-0.2, 0.1] }\n')
     spec = load_sweep(_sweep(tmp_path, text))
     tasks = expand(spec)
     assert [t.index for t in tasks] == list(range(12)) and spec.n_tasks == 12
@@ -143,23 +159,25 @@ def test_a_drawn_rig_moves_only_its_parameters_within_their_ranges() -> None:
     from dynamics.params import RigParams
     from planner.problem import RigUncertainty
 
-    ranges = (TruthRange("tension_loop.pulley_friction_N", "relative", 0.0, 0.0, declared="friction_rel"),
-              TruthRange("suspension_arm.servo_bandwidth_hz", "relative", -0.5, 0.5),
-              TruthRange("tension_loop.sensor_bias_N", "absolute", -0.2, 0.2))
+    ranges = (TruthRange("pulley_friction_N", "relative", 0.0, 0.0, declared="friction_rel"),
+              TruthRange("suspension_servo_bandwidth_hz", "relative", -0.5, 0.5),
+              TruthRange("sensor_bias_N", "absolute", -0.2, 0.2))
     model = RigParams()
     rig, values = TruthDraw(ranges, (1.0, 0.0, 0.75)).rig(model, RigUncertainty(friction_rel=0.1))
     assert rig.tension_loop.pulley_friction_N == pytest.approx(1.1 * model.tension_loop.pulley_friction_N)
     halved = [0.5 * b for b in model.suspension_arm.servo_bandwidth_hz]
     assert rig.suspension_arm.servo_bandwidth_hz == pytest.approx(halved)
     assert rig.tension_loop.sensor_bias_N == pytest.approx(0.1)
-    assert values["truth.tension_loop.sensor_bias_N"] == pytest.approx(0.1)
+    assert values["truth.sensor_bias_N"] == pytest.approx(0.1)
     assert rig.tension_loop.effective_mass_kg == model.tension_loop.effective_mass_kg
     assert replace(rig, tension_loop=model.tension_loop, suspension_arm=model.suspension_arm) == model
 
 
 # --- the sandbox ----------------------------------------------------------------------------
 
-def test_the_sandbox_times_out_retries_a_crash_once_and_keeps_going(tmp_path: Path) -> None:
+def test_the_sandbox_times_out_retries_a_crash_once_and_keeps_going(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
     sandbox = Sandbox()
     try:
         started = time.monotonic()
@@ -167,6 +185,7 @@ def test_the_sandbox_times_out_retries_a_crash_once_and_keeps_going(tmp_path: Pa
         assert late.status == "timeout" and time.monotonic() - started < 10.0
         fine = sandbox.call("sweep_helpers:sleep_for", (0.01,), 10.0)
         assert (fine.status, fine.value(), fine.attempts) == ("done", 0.01, 1)
+        assert sandbox.call("os:getenv", ("OPENBLAS_NUM_THREADS",), 10.0).value() == "1"
         once = sandbox.call("sweep_helpers:crash_first_time", (str(tmp_path / "marker"),), 10.0)
         assert (once.status, once.value(), once.attempts) == ("done", "ran", 2)
         dead = sandbox.call("sweep_helpers:always_crash", (), 10.0)
@@ -188,7 +207,7 @@ def test_a_replay_on_the_model_rig_reproduces_the_verification_and_a_worse_rig_i
     assert set(FIDELITY_KEYS) == {key[len("fidelity."):] for key in reference.result.values
                                   if key.startswith("fidelity.")}
     payload = __import__("pickle").dumps(reference)
-    exact = TruthDraw((TruthRange("tension_loop.pulley_friction_N", "relative", 0.0, 0.0),), (0.5,))
+    exact = TruthDraw((TruthRange("pulley_friction_N", "relative", 0.0, 0.0),), (0.5,))
     same = work.replay_task("two-link-point-to-point", overrides, exact, payload)
     nominal = reference.result.values["fidelity.max_joint_error_space_vs_ground_rad"]
     assert same.status == "ok"
@@ -246,7 +265,7 @@ def test_a_local_cluster_of_two_processes_gives_the_synchronous_rows(
     path, out, code = synchronous_verify
     rows = _by_task(out)
     assert sorted(rows) == ["0", "1", "2"] and {row["status"] for row in rows.values()} <= {"ok", "failed"}
-    assert len({row["truth.tension_loop.natural_frequency_hz"] for row in rows.values()}) == 3
+    assert len({row["truth.natural_frequency_hz"] for row in rows.values()}) == 3
     assert len({row["fidelity.max_joint_error_space_vs_ground_rad"] for row in rows.values()}) == 1
     assert run_sweep(path, tmp_path / "cluster", workers=2, scheduler=None, resume=False) == code
     assert _by_task(tmp_path / "cluster") == rows
@@ -286,6 +305,16 @@ def test_a_sweep_runs_on_a_scheduler_and_two_workers_at_an_address(
                 process.kill()
                 process.wait()
         log.close()
+
+
+def test_a_local_clusters_workers_have_dasks_periodic_work_made_rare() -> None:
+    from distributed import Client
+    from sweep_helpers import config_of
+
+    from planner.sweep.backend import LOCAL_CONFIG, local_cluster
+
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert list(client.run(config_of, list(LOCAL_CONFIG)).values()) == [LOCAL_CONFIG]
 
 
 def test_unreachable_scheduler_and_bad_arguments_are_input_errors(tmp_path: Path) -> None:

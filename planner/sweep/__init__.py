@@ -24,14 +24,18 @@
 
     [rig_truth]                    # the rig the motor schedule is replayed on, per draw
     declared = true                # the scenario's [rig.uncertainty] ranges (a range below replaces one)
-    "tension_loop.pulley_friction_N" = { relative = 0.3 }       # x(1 + u), u in [-0.3, 0.3]
-    "tension_loop.sensor_bias_N" = { absolute = [-0.1, 0.2] }   # + u, N
+    pulley_friction_N = { relative = 0.3 }        # x(1 + u), u in [-0.3, 0.3]
+    sensor_bias_N = { absolute = [-0.1, 0.2] }    # + u, N
 
 Keys of ``[grid]``, ``[list]`` and ``[random]`` are scenario keys as ``--set`` takes them
-(quoted where dotted), each set in one place only.  The tasks are the cases (grid × list)
-times ``count`` draws (:mod:`planner.sweep.tasks`); ``plan`` solves, ``plan+verify`` also
-certifies by simulation (and with ``[rig_truth]`` replays the certified plan's motor
-schedule on the drawn rig), ``verify`` plans each case once and replays it on every draw.
+(quoted where dotted), each set in one place only.  Keys of ``[rig_truth]`` are rig
+parameters (:data:`planner.sweep.truth.TRUTH_KEYS`): the tension servos' spelled as
+``spacebed trial --rig KEY=VALUE`` spells them (``pulley_friction_N``, ``sensor_bias_N``, ...),
+and ``suspension_servo_bandwidth_hz``, ``suspension_servo_damping_ratio``.  The tasks are the
+cases (grid × list) times ``count`` draws (:mod:`planner.sweep.tasks`); ``plan`` solves,
+``plan+verify`` also certifies by simulation (and with ``[rig_truth]`` replays the certified
+plan's motor schedule on the drawn rig), ``verify`` plans each case once and replays it on
+every draw.
 Modules: :mod:`~planner.sweep.spec` (the file), :mod:`~planner.sweep.truth` (drawn rigs),
 :mod:`~planner.sweep.tasks`, :mod:`~planner.sweep.work` (the task functions),
 :mod:`~planner.sweep.sandbox` (a process per worker thread: time limits, crashes),

@@ -8,8 +8,9 @@ dropped when its last dependent is done.  :meth:`Backend.run` yields each task's
 it finishes.
 
 - :class:`DaskCluster`: ``LocalCluster`` of ``workers`` processes of one thread each (on
-  127.0.0.1, no dashboard), or the scheduler at ``address``.  Each worker present starts its
-  sandbox and imports the task module at once.  On a local cluster the first job (and its
+  127.0.0.1, no dashboard, Dask's own periodic work made rare: :data:`LOCAL_CONFIG`), or the
+  scheduler at ``address``.  Each worker present starts its sandbox and imports the task
+  module at once.  On a local cluster the first job (and its
   reference) meanwhile runs in this process, so that the kernels it compiles are in the cache
   (``~/.cache/spacebed``) before the workers' tasks need them.  A worker that dies while
   running a job has its job retried once on another worker (Dask's ``allowed-failures`` = 1 on a
@@ -41,8 +42,19 @@ SLOTS_EVERY_S = 5.0
 CONNECT_TIMEOUT_S = 20
 """How long to wait for the scheduler at an address, s."""
 
-LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1}
-"""Dask settings of a local cluster: a job whose worker died is run once more."""
+LOCAL_CONFIG = {
+    "distributed.scheduler.allowed-failures": 1,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of a local cluster: a job whose worker died is run once more; and Dask's own
+periodic work made rare (by default its worker profiler samples every 10 ms, its event loops
+tick every 20 ms, its system and memory monitors run every 0.5 s and 0.1 s; a sweep's workers
+only wait on their sandboxes).  Measured on two cores, a cluster of two workers with its
+scheduler and client: 0.14 to 0.19 cores with Dask's defaults while tasks ran, 0.02 to 0.05
+with these, which the tasks get back."""
 
 Planned = Sequence[tuple[Job, str | None]]
 """Jobs in submission order, each with the key of the reference job it needs (or None)."""
@@ -54,6 +66,14 @@ def _killed(error: BaseException) -> Outcome:
     return Outcome("crashed", b"", f"the cluster lost it: {type(error).__name__}: {error}", 0.0, 1)
 
 
+def local_cluster(workers: int | None) -> LocalCluster:
+    """A ``LocalCluster`` of ``workers`` processes (None: one per CPU core) of one thread each, on
+    127.0.0.1, without a dashboard, with :data:`LOCAL_CONFIG`."""
+    with dask.config.set(LOCAL_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address=None, silence_logs=logging.ERROR)
+
+
 class DaskCluster:
     """A local cluster of ``workers`` processes, or the cluster whose scheduler is at ``address``."""
 
@@ -62,9 +82,7 @@ class DaskCluster:
         self._cluster: LocalCluster | None = None
         self._slots, self._slots_at = 0, -float("inf")
         if address is None:
-            with dask.config.set(LOCAL_CONFIG):
-                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                             host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+            self._cluster = local_cluster(workers)
             self.client = Client(self._cluster)
         else:
             try:

@@ -1,7 +1,7 @@
 """``DIR/results.csv``: one row per task, written as each task ends; and ``DIR/summary.json``.
 
 Columns (:func:`columns`): ``task``, ``case``, ``draw``; each swept scenario key (the TOML
-literal it took); ``truth.PATH`` per drawn rig parameter (its value); ``status`` (``ok``,
+literal it took); ``truth.KEY`` per drawn rig parameter (its value); ``status`` (``ok``,
 ``infeasible``: the plan cannot meet its limits, ``failed``: a check by simulation failed,
 ``error``: the task raised, ``timeout``, ``crashed``: its process died twice), ``message``;
 ``solver``, ``iterations``, ``rounds`` (certification re-solves), ``attempts``;

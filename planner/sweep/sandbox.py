@@ -7,7 +7,8 @@ task after task.  A task past its time limit is killed with its whole process gr
 compiler it started included) and the next task gets a fresh child.  A child that dies
 while running a task is replaced and the task tried once more (:data:`CRASH_RETRIES`);
 dying again, the task is reported as crashed.  The child exits on its own when its parent
-goes (end of input, or the parent's process id changing).
+goes (end of input, or the parent's process id changing).  Its BLAS and OpenMP thread pools
+have one thread (:data:`THREAD_LIMITS`), whatever the worker's environment says.
 
 Protocol on the child's stdin and stdout: each message is an 8-byte big-endian length and a
 pickle.  Requests ``("import", module, ())`` and ``("call", "module:function", args)``; reply
@@ -37,6 +38,10 @@ CRASH_RETRIES = 1
 
 PARENT_POLL_S = 1.0
 """How often a child checks that its parent is alive, s."""
+
+THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The child's environment: BLAS and OpenMP pools of one thread, as every worker thread of a
+sweep has its own child (pools of one thread per core in each would oversubscribe the cores)."""
 
 HEADER = struct.Struct(">Q")
 
@@ -114,7 +119,7 @@ class Sandbox:
 
     def _start(self) -> subprocess.Popen[bytes]:
         if self._process is None:
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p), **THREAD_LIMITS)
             self._process = subprocess.Popen([sys.executable, "-m", "planner.sweep.sandbox"], stdin=subprocess.PIPE,
                                              stdout=subprocess.PIPE, env=env, start_new_session=True)
             self._imported = set()

@@ -22,7 +22,7 @@ from planner.errors import ScenarioError
 from planner.problem import BUILTIN_DIR, builtin_scenarios, load_scenario
 from planner.problem.read import override_key, read_toml
 from planner.problem.validate import MISSING, Context, Range, choice, integer, line, number, table
-from planner.sweep.truth import DECLARED, MODES, TRUTH_PATHS, TruthRange, with_offset
+from planner.sweep.truth import DECLARED, MODES, RENAMED, TRUTH_KEYS, TruthRange, with_offset
 
 TOP_KEYS = ("description", "scenario", "task", "seed", "count", "time_limit_s", "set", "grid", "list", "random",
             "rig_truth")
@@ -208,7 +208,7 @@ def _random(ctx: Context, value: object) -> tuple[RandomKey, ...]:
     return tuple(keys)
 
 
-def _truth_range(ctx: Context, label: str, path: str, value: object) -> TruthRange:
+def _truth_range(ctx: Context, label: str, key: str, value: object) -> TruthRange:
     section = table(ctx, label, value, MODES)
     if len(section) != 1:
         ctx.fail(label, value, "allowed exactly one of relative = w or [low, high] (a fraction) or "
@@ -225,33 +225,36 @@ def _truth_range(ctx: Context, label: str, path: str, value: object) -> TruthRan
         ctx.fail(f"{label}.{mode}", given, "allowed a relative range above -1 (the parameter keeps its sign)")
     for end in (low, high):
         try:
-            with_offset(RigParams(), path, mode, end)
+            with_offset(RigParams(), key, mode, end)
         except ValueError as error:
             ctx.fail(f"{label}.{mode}", given, f"the rig refuses the range's end {end:g}: {error}")
-    return TruthRange(path, mode, low, high)
+    return TruthRange(key, mode, low, high)
 
 
 def _truth(ctx: Context, value: object) -> tuple[TruthRange, ...]:
     if not isinstance(value, dict):
         ctx.fail("rig_truth", value, "wrong type: allowed a table of rig parameter = { relative | absolute }")
     entries: dict[str, Any] = value
-    for path, item in entries.items():
-        if path != "declared" and path not in TRUTH_PATHS:
-            ctx.fail(_quoted("rig_truth", path), item, f"unknown key; allowed declared and the rig parameters "
-                     f"{', '.join(TRUTH_PATHS)}")
+    allowed = f"allowed declared and the rig parameters {', '.join(TRUTH_KEYS)}"
+    for key, item in entries.items():
+        if key in RENAMED:
+            ctx.fail(_quoted("rig_truth", key), item, f"write {RENAMED[key]} (rig keys are spelled as spacebed "
+                     f"trial --rig spells them); {allowed}")
+        if key != "declared" and key not in TRUTH_KEYS:
+            ctx.fail(_quoted("rig_truth", key), item, f"unknown key; {allowed}")
     ranges: dict[str, TruthRange] = {}
     declared = entries.get("declared", False)
     if not isinstance(declared, bool):
         ctx.fail("rig_truth.declared", declared, "allowed true (draw the scenario's [rig.uncertainty]) or false")
     if declared:
-        for field, (path, mode) in DECLARED.items():
-            ranges[path] = TruthRange(path, mode, 0.0, 0.0, declared=field)
-    for path, item in entries.items():
-        if path != "declared":
-            ranges[path] = _truth_range(ctx, _quoted("rig_truth", path), path, item)
+        for field, (key, mode) in DECLARED.items():
+            ranges[key] = TruthRange(key, mode, 0.0, 0.0, declared=field)
+    for key, item in entries.items():
+        if key != "declared":
+            ranges[key] = _truth_range(ctx, _quoted("rig_truth", key), key, item)
     if not ranges:
-        ctx.fail("rig_truth", value, "allowed declared = true or at least one rig parameter range "
-                 f"({', '.join(TRUTH_PATHS)})")
+        ctx.fail("rig_truth", value, f"allowed declared = true or at least one rig parameter range "
+                 f"({', '.join(TRUTH_KEYS)})")
     return tuple(ranges.values())
 
 
