@@ -9,8 +9,8 @@ and the schedule replayed open loop on the rig model.  Measured on dual-arm-reac
 replay lands 5e-9 rad from space (0.15 rad uncompensated) for 0.068 N·m of extra torque;
 re-predicting along the replay (``rounds``) changes nothing at that level, but is there for a
 rig model whose disturbance depends strongly on the motion.  The result is only as good as the
-rig model (DESIGN.md §2): the verification reports the worst case over the scenario's declared
-rig uncertainty.
+rig model (DESIGN.md §2), each wire's own tension servo included (:attr:`planner.setup.Setup.rig_values`):
+the verification reports the worst case over the scenario's declared rig uncertainty.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dynamics.disturbance import predict_rig_disturbance
-from dynamics.params import RigParams
 from dynamics.simulate import GroundResult, TorqueSeries, simulate_ground
 from planner.setup import Setup
 
@@ -53,18 +52,20 @@ def held(values: np.ndarray) -> np.ndarray:
 
 
 def rig_feedforward(setup: Setup, t: np.ndarray, tau_plan: np.ndarray, a_arm: np.ndarray, q0: np.ndarray,
-                    v0: np.ndarray, rig: RigParams | None = None, rounds: int = 0) -> RigFeedforward:
+                    v0: np.ndarray, rounds: int = 0) -> RigFeedforward:
     """``tau_rig`` for the planned torques ``tau_plan`` (K−1, n) N·m of the planned arm accelerations
     ``a_arm`` (K−1, n) rad/s², both held over the steps of the grid ``t`` (K,) s from ``q0``, ``v0``,
-    on ``rig`` (default the set-up's rig model); ``rounds`` re-predictions along the replay."""
-    rig = setup.rig if rig is None else rig
-    robot, span, dt = setup.robot, (0.0, float(t[-1])), float(t[1] - t[0])
-    prediction = predict_rig_disturbance(robot, rig, setup.arms, t, a_arm, q0, v0, tensions_N=setup.nominal_tensions_N)
+    on the set-up's rig model (its run-time values, wire by wire); ``rounds`` re-predictions along
+    the replay."""
+    robot, rig, values = setup.robot, setup.rig, setup.rig_values
+    span, dt = (0.0, float(t[-1])), float(t[1] - t[0])
+    prediction = predict_rig_disturbance(robot, rig, setup.arms, t, a_arm, q0, v0, tensions_N=setup.nominal_tensions_N,
+                                         rig_values=values)
     disturbance = prediction.force_Nm if prediction.ok else np.zeros((t.size, tau_plan.shape[1]))
 
     def replay(tau: np.ndarray) -> GroundResult:
         return simulate_ground(robot, rig, setup.arms, TorqueSeries(t[:-1], tau), span, q0, v0, dt=dt,
-                               tensions_N=setup.nominal_tensions_N)
+                               tensions_N=setup.nominal_tensions_N, rig_values=values)
 
     tau = tau_plan - held(disturbance)
     ground = replay(tau)

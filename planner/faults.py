@@ -118,7 +118,8 @@ def run_faults(setup: Setup, plan: Plan, verification: Verification, faults: Seq
     reference = arm_reference(setup, plan, t)
     run = simulate_faulted(robot, setup.rig, setup.arms, TorqueSeries(t[:-1], verification.tau_rig), (0.0, duration),
                            verification.ground.q[0], verification.ground.v[0], setup.nominal_tensions_N, faults,
-                           monitor_of(setup, params), rig_torque_bound(setup), reference)
+                           monitor_of(setup, params), rig_torque_bound(setup), reference,
+                           rig_values=setup.rig_values)
     dt = float(t[1] - t[0])
     onset = int(round(run.onset_s / dt))
     trip = run.unstopped.t.size - 1 if run.trip is None else int(round(run.trip.time_s / dt))

@@ -8,13 +8,15 @@ retimer and the run writer read it; none of them needs the OCP.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from dynamics.geometry import CollisionModel, collision_model
 from dynamics.params import RigParams
 from dynamics.robot import RobotModel
+from dynamics.simulate import RigValues, TensionLoops
 from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
 from dynamics.wires import constant_tensions
@@ -26,7 +28,8 @@ from planner.problem import FINE_STEP_S, ResolvedTargets, Scenario, resolve_targ
 class Setup:
     """Everything a scenario needs before solving.
 
-    - scenario: the checked scenario; robot: its Pinocchio model; rig: the rig's parameters.
+    - scenario: the checked scenario; robot: its Pinocchio model; rig: the rig's parameters
+      (every wire's tension servo as ``[rig]``; each wire's own is in :attr:`rig_values`).
     - arms: the suspension arms, one per manipulator arm, in wire order.
     - targets: start, goal and waypoint configurations (IK solved).
     - nominal_tensions_N: the constant gravity-cancelling tension of every wire, N, shape (nw,).
@@ -41,6 +44,22 @@ class Setup:
     targets: ResolvedTargets
     nominal_tensions_N: np.ndarray
     collision: CollisionModel
+
+    @property
+    def rig_values(self) -> RigValues:
+        """The rig's run-time values (what compensation and verification simulate): every wire's
+        tension servo, ``rig``'s with the wire's own ``[rig.per_wire]`` keys, every suspension arm
+        as ``rig``'s."""
+        values = RigValues.of_rig(self.rig, len(self.robot.gimbal_frames), len(self.arms))
+        return replace(values, loops=wire_loops(self.rig, self.scenario.wire_loops, self.robot.gimbal_frames))
+
+
+def wire_loops(rig: RigParams, per_wire: Mapping[str, Mapping[str, float]], wires: Sequence[str]) -> TensionLoops:
+    """The tension servos of ``wires`` (each field (nw,)): ``rig``'s, with each wire's own tension-servo
+    keys ``per_wire`` (a scenario's ``[rig.per_wire]``)."""
+    loops = [TensionLoops.of_params(replace(rig.tension_loop, **per_wire.get(wire, {})), 1) for wire in wires]
+    return TensionLoops(**{f.name: np.concatenate([getattr(loop, f.name) for loop in loops])
+                           for f in fields(TensionLoops)})
 
 
 def make_setup(scenario: Scenario) -> Setup:

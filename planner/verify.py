@@ -1,7 +1,8 @@
 """Verification by forward simulation: plan vs space vs ground, every limit on a 1 ms grid.
 
 The planned torques (0 g inverse dynamics at the middle of every 1 ms step, held
-over the step) are replayed open loop in the space simulation.  On the rig the DD
+over the step) are replayed open loop in the space simulation.  The rig is the set-up's
+model with each wire's own tension servo (:attr:`planner.setup.Setup.rig_values`).  On the rig the DD
 motors apply the rig's motor schedule (:mod:`planner.compensation`: the planned
 torques less the disturbance the rig model predicts), replayed open loop too; the
 planned torques are also replayed on the rig uncompensated, for comparison.  On the
@@ -24,8 +25,7 @@ import pinocchio as pin
 
 from dynamics.collision import CollisionScene
 from dynamics.outcome import Outcome, Status
-from dynamics.params import RigParams
-from dynamics.simulate import GroundResult, SimulationResult, TorqueSeries, simulate_ground, simulate_space
+from dynamics.simulate import GroundResult, RigValues, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from dynamics.simulate.inputs import TorqueCallable
 from planner.compensation import rig_feedforward
 from planner.limits import Quantity, Stage, limits_for
@@ -211,16 +211,16 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     per_sample = int(round(rig.sample_period_s / step))
     schedule = fine.every(per_sample).suspension_references() if suspension == "schedule" else None
 
-    def on_rig(tau: TorqueInput, record_every: int = 1, truth: RigParams = rig) -> GroundResult:
-        return simulate_ground(robot, truth, setup.arms, tau, span, q0, v0, dt=step,
-                               tensions_N=setup.nominal_tensions_N, schedule=schedule, record_every=record_every)
+    def on_rig(tau: TorqueInput, record_every: int = 1, truth: RigValues = setup.rig_values) -> GroundResult:
+        return simulate_ground(robot, rig, setup.arms, tau, span, q0, v0, dt=step, tensions_N=setup.nominal_tensions_N,
+                               schedule=schedule, record_every=record_every, rig_values=truth)
 
     arm_q = robot.arm_q_indices
     uncompensated = on_rig(tau_plan, record_every=EE_EVERY)
     feedforward = rig_feedforward(setup, t, tau_plan.tau, middle.a[:, robot.arm_v_indices], q0, v0)
     rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
     corners = {name: _joint_error(arm_q, space, on_rig(rig_series, EE_EVERY, truth))
-               for name, truth in rig_corners(rig, setup.scenario.rig_uncertainty)}
+               for name, truth in rig_corners(setup)}
     ground = feedforward.ground if not tracking and schedule is None else \
         on_rig(_controlled(setup, planned, rig_series, tracking))
     ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])

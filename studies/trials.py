@@ -2,7 +2,9 @@
 
 Part 1, trial-to-trial refinement.  ``dual-arm-reach`` (4 s) is planned; its motor schedule is
 replayed (:func:`planner.trial.simulated.run_trial`, typical sensor noise) on a rig that is
-not the model: pulley friction +20 %, −20 %, ×2, pulley inertia +50 %.  After each trial the
+not the model: pulley friction +20 %, −20 %, ×2, pulley inertia +50 %, and a rig whose wires
+differ (the residual friction ×2 on ``left/gimbal_J3`` alone, a 0.3 N bias on the
+``right/gimbal_J5`` sensor alone: refine gives each wire its own values).  After each trial the
 run is refined from its log (:func:`planner.trial.refine.refine`: the rig identified, fused
 with the earlier trials, the schedule re-derived and re-verified) and the next trial replays
 the refined schedule.  Reported: each trial's largest arm-joint error against the space
@@ -29,7 +31,9 @@ Measured (typical noise: 0.05 N tension, 20-bit joint encoders, 10 µm pay-out a
 encoders; two runs), largest joint error against space: trial 0 (the plan's schedule) 0.031 rad
 for friction +20 %, 0.033 for −20 %, 0.14 for ×2, 3.9e-3 for inertia +50 %; trials 1 to 4 between
 1.5e-5 and 4.5e-4 rad in every case: below 6e-3 rad after one trial, then at the level the
-sensors' noise leaves (fusing more trials narrows the fit, not visibly the error).  Identifying a
+sensors' noise leaves (fusing more trials narrows the fit, not visibly the error).  The wires
+that differ (one run, load 2-3 on 2 cores): 0.37 rad in trial 0, 2.9e-4 rad after one trial,
+then 3.1e-4, 2.3e-4, 9.8e-5 rad; every fit of the four uniform cases kept one value for every wire.  Identifying a
 4 s dual-arm trial: 1.0 s for the whole command on a quiet machine, 0.6-3.7 s for the fits inside
 the refinements under load; a refinement
 2.8-7.4 s (median 5.0 s) against 5.2 s for the plan and its verification, on a 2-core machine
@@ -89,13 +93,26 @@ def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", name.replace("+", "plus").replace("%", "pct")).strip("_")
 
 
+FRICTION_WIRE, BIAS_WIRE = "left/gimbal_J3", "right/gimbal_J5"
+"""The wires of the case whose wires differ: twice the residual friction on one, a sensor bias on another."""
+
+WIRE_BIAS_N = 0.3
+"""That sensor's bias, N."""
+
+
 def cases(setup: Setup) -> dict[str, dict[str, float]]:
-    """The rigs of part 1 as trial overrides of the model's values."""
+    """The rigs of part 1 as trial overrides of the model's values; the case whose wires differ gives
+    every fitted value, so that each trial meets the same rig whatever its run's (per-wire) model."""
     loop = setup.rig.tension_loop
     return {"friction +20%": {"pulley_friction_N": 1.2 * loop.pulley_friction_N},
             "friction -20%": {"pulley_friction_N": 0.8 * loop.pulley_friction_N},
             "friction x2": {"pulley_friction_N": 2.0 * loop.pulley_friction_N},
-            "pulley inertia +50%": {"effective_mass_kg": 1.5 * loop.effective_mass_kg}}
+            "pulley inertia +50%": {"effective_mass_kg": 1.5 * loop.effective_mass_kg},
+            "one wire's friction x2, another's bias": {
+                "residual_friction_N": loop.residual_friction_N, "effective_mass_kg": loop.effective_mass_kg,
+                "friction_velocity_m_s": loop.friction_velocity_m_s, "sensor_bias_N": loop.sensor_bias_N,
+                f"residual_friction_N[{FRICTION_WIRE}]": 2.0 * loop.residual_friction_N,
+                f"sensor_bias_N[{BIAS_WIRE}]": WIRE_BIAS_N}}
 
 
 def plan_run(scenario: str, out: Path) -> Path:

@@ -337,6 +337,24 @@ FILE_ERRORS = {
                        "'dual-arm', 'single-arm', 'two-link'", "URDF"]),
     "unknown base": ('base = "floating"\n' + MINIMAL, "base",
                      ["base = 'floating'", "allowed one of 'free-floating', 'fixed'"]),
+    "unknown wire": (MINIMAL + '[rig.per_wire."left/gimbal_J4"]\nsensor_bias_N = 0.1\n',
+                     "rig.per_wire.left/gimbal_J4",
+                     ["rig.per_wire.left/gimbal_J4 = {'sensor_bias_N': 0.1}", "unknown wire",
+                      "allowed wires: left/gimbal_J3, left/gimbal_J5, right/gimbal_J3, right/gimbal_J5"]),
+    "per-wire value out of range": (MINIMAL + '[rig.per_wire."right/gimbal_J5"]\nfriction_compensation = 1.5\n',
+                                    "rig.per_wire.right/gimbal_J5.friction_compensation",
+                                    ["= 1.5", "out of range", "compensated) in [0, 1]"]),
+    "per-wire value with a unit": (MINIMAL + '[rig.per_wire."left/gimbal_J3"]\nsensor_bias_N = "0.2 N"\n',
+                                   "rig.per_wire.left/gimbal_J3.sensor_bias_N",
+                                   ["= '0.2 N'", "a number (N) in [-20, 20]", "write the bare number"]),
+    "unknown per-wire key": (MINIMAL + '[rig.per_wire."left/gimbal_J3"]\ndamping_ratio = 0.2\n',
+                             "rig.per_wire.left/gimbal_J3.damping_ratio",
+                             ["unknown key", "allowed keys: pulley_friction_N, friction_compensation, "
+                              "friction_velocity_m_s, effective_mass_kg, sensor_bias_N"]),
+    "per_wire not a table": (MINIMAL + "[rig]\nper_wire = 3\n", "rig.per_wire",
+                             ["rig.per_wire = 3", "wrong type: allowed a table of wires (left/gimbal_J3, "]),
+    "a wire not a table": (MINIMAL + '[rig.per_wire]\n"left/gimbal_J3" = 0.2\n', "rig.per_wire.left/gimbal_J3",
+                           ["wrong type: allowed a table with keys pulley_friction_N"]),
 }
 
 

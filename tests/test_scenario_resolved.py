@@ -1,5 +1,5 @@
 """The resolved scenario of a run's report.json read back: the same scenario, checked as
-strictly as a TOML file, errors naming the report and the key."""
+strictly as a TOML file, errors naming the report and the key; the per-wire rig keys with it."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 from dynamics.robot import dual_arm_urdf
 from planner.errors import ScenarioError
 from planner.problem import builtin_scenarios, load_scenario, scenario_from_resolved
+from planner.setup import make_setup
 
 REPORT = "runs/reach/report.json"
 WAYPOINT = "[0.0, -0.2, 1.1, 0.0, -0.8, 0.0, 0.0, -0.2, 1.1, 0.0, -0.8, 0.0]"
@@ -19,8 +20,13 @@ OVERRIDES = {
     "dual-arm-reach": [["duration=min"], ["limits.torque_scale=0.5", "goal.left.joints=[0.1, -0.1, 0.9, 0, -0.7, 0]"],
                        [f"waypoints=[{WAYPOINT}, {WAYPOINT}]", "knots=10", "duration=2.5"]],
     "single-arm-reach": [["weights.effort=3", "rig.suspension_height_m=2.75", "start.left=[0, 0, 0.5, 0, 0, 0]"]],
-    "two-link-point-to-point": [["base=fixed", "limits.gravity_margin_Nm=0", "limits.tension_margin_N=10"]],
+    "two-link-point-to-point": [["base=fixed", "limits.gravity_margin_Nm=0", "limits.tension_margin_N=10"],
+                                ["rig.per_wire.gimbal_J2.pulley_friction_N=2.0",
+                                 "rig.per_wire.gimbal_tip.sensor_bias_N=0.3",
+                                 "rig.per_wire.gimbal_tip.friction_compensation=0.9"]],
 }
+MINIMAL_DUAL_ARM = 'description = "x"\n[goal.left]\nposition = [1.6, 0.42, 0.9]\n'
+"""The least scenario file of the dual-arm robot."""
 CASES: list[tuple[str, list[str]]] = [(name, []) for name in sorted(builtin_scenarios())] + [
     (name, overrides) for name, lists in OVERRIDES.items() for overrides in lists]
 
@@ -82,6 +88,11 @@ BAD = {
     "goal and waypoints": (resolved(waypoints=[[0.0] * 12]), "goal", ["exactly one of"]),
     "duration too short": (resolved(duration=0.1), "duration", ["too short for 20 knots"]),
     "robot gone": (resolved(robot="/no/such/robot.urdf"), "robot", ["no such robot or file /no/such/robot.urdf"]),
+    "a wire the robot lacks": (resolved(rig={"per_wire": {"gimbal_J2": {"sensor_bias_N": 0.3}}}),
+                               "rig.per_wire.gimbal_J2", ["unknown wire; allowed wires: left/gimbal_J3, "
+                                                          "left/gimbal_J5, right/gimbal_J3, right/gimbal_J5"]),
+    "a per-wire value out of range": (resolved(rig={"per_wire": {"left/gimbal_J5": {"effective_mass_kg": -1.0}}}),
+                                      "rig.per_wire.left/gimbal_J5.effective_mass_kg", ["(kg) in [0, 20]"]),
 }
 
 
@@ -101,3 +112,30 @@ def test_a_relative_urdf_is_found_next_to_the_report(tmp_path: Path) -> None:
     (tmp_path / "mine.urdf").write_text(dual_arm_urdf())
     scenario = scenario_from_resolved(resolved(robot="mine.urdf"), str(tmp_path / "report.json"))
     assert scenario.urdf == (tmp_path / "mine.urdf").resolve()
+
+
+def test_per_wire_tension_servo_keys_set_each_wire_and_round_trip(tmp_path: Path) -> None:
+    """[rig.per_wire]: a wire's own tension-servo keys over [rig]'s; they reach the run-time rig values
+    (Setup.rig_values) and report.json's scenario, by a TOML file (quoted wire names) or --set."""
+    scenario = load_scenario("two-link-point-to-point", ["rig.pulley_friction_N=1.2",
+                                                         "rig.per_wire.gimbal_J2.sensor_bias_N=0.3",
+                                                         "rig.per_wire.gimbal_tip.pulley_friction_N=2.0",
+                                                         "rig.per_wire.gimbal_tip.effective_mass_kg=0.3"])
+    assert scenario.wire_loops == {"gimbal_J2": {"sensor_bias_N": 0.3},
+                                   "gimbal_tip": {"pulley_friction_N": 2.0, "effective_mass_kg": 0.3}}
+    assert scenario_from_resolved(through_json(scenario.to_dict()), "report.json") == scenario
+    loops = make_setup(scenario).rig_values.loops
+    assert list(loops.residual_friction_N) == pytest.approx([0.06, 0.1])
+    assert list(loops.sensor_bias_N) == [0.3, 0.0] and list(loops.effective_mass_kg) == [0.2, 0.3]
+    path = tmp_path / "case.toml"
+    path.write_text(MINIMAL_DUAL_ARM + '[rig]\nsensor_bias_N = 0.1\n[rig.per_wire."right/gimbal_J5"]\n'
+                    'sensor_bias_N = -0.2\n')
+    dual = load_scenario(path, ["rig.per_wire.left/gimbal_J3.friction_velocity_m_s=0.01"])
+    assert dual.wire_loops == {"right/gimbal_J5": {"sensor_bias_N": -0.2},
+                               "left/gimbal_J3": {"friction_velocity_m_s": 0.01}}
+    assert dual.to_dict()["rig"]["per_wire"] == dual.wire_loops
+    assert scenario_from_resolved(through_json(dual.to_dict()), "report.json") == dual
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("two-link-point-to-point", ["rig.per_wire.gimbal_J9.sensor_bias_N=0.1"])
+    assert (info.value.file, info.value.key) == ("--set", "rig.per_wire.gimbal_J9")
+    assert "unknown wire; allowed wires: gimbal_J2, gimbal_tip" in str(info.value)

@@ -1,13 +1,16 @@
 """Trials on the rig (planner.trial): the log format and its checks, identification of a rig that
-differs from the model, and trial-to-trial refinement; on the paper's 2-link arm."""
+differs from the model, and trial-to-trial refinement, with one value for every wire or each wire
+its own; on the paper's 2-link arm."""
 
 from __future__ import annotations
 
 import json
 import math
 import re
+import shutil
 import tomllib
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +20,8 @@ from hypothesis import strategies as st
 
 from planner.cli import main
 from planner.errors import InputError
-from planner.setup import Setup
+from planner.problem import load_scenario, scenario_from_resolved
+from planner.setup import Setup, make_setup
 from planner.trial.identify import fit_rig, identify, write_fit
 from planner.trial.log import read_log, write_log
 from planner.trial.refine import refine
@@ -83,16 +87,33 @@ def test_identify_is_exact_without_noise(clean_log: Path, setup: Setup) -> None:
         assert np.allclose(fit.value(name), truth, rtol=2e-3, atol=2e-4 * scale), (name, fit.value(name))
 
 
-def test_rig_fit_file_holds_scenario_keys(noisy_fit: RigFit, tmp_path: Path) -> None:
+def test_rig_fit_file_holds_scenario_keys(noisy_fit: RigFit, setup: Setup, tmp_path: Path) -> None:
+    """rig-fit.toml's [rig] and [rig.per_wire] are a scenario's keys: the wires differ in bias and
+    smoothing speed, so each wire gets its own of those and one value of the others."""
     path = write_fit(tmp_path / "rig-fit.toml", noisy_fit, "RUN")
     content = tomllib.loads(path.read_text())
-    loop = noisy_fit.loop()
-    for key in ("pulley_friction_N", "friction_compensation", "friction_velocity_m_s", "effective_mass_kg",
-                "sensor_bias_N"):
-        assert content["rig"][key] == pytest.approx(getattr(loop, key))
-    assert content["rig"]["per_wire"]["sensor_bias_N"] == pytest.approx(list(noisy_fit.value("sensor_bias_N")))
+    keys = noisy_fit.refined_keys()
+    assert content["rig_fit"]["per_wire"] == ["friction_velocity_m_s", "sensor_bias_N"]
+    assert {key: value for key, value in content["rig"].items() if key != "per_wire"} == pytest.approx(keys.shared)
+    assert set(content["rig"]["per_wire"]) == {"gimbal_J2", "gimbal_tip"}
+    for w, wire in enumerate(("gimbal_J2", "gimbal_tip")):
+        own = content["rig"]["per_wire"][wire]
+        assert set(own) == {"friction_velocity_m_s", "sensor_bias_N"}
+        for name in own:
+            truth = TRUE_VALUES[name][w]
+            sd = noisy_fit.refined_sd[FITTED.index(name), w]
+            assert abs(own[name] - truth) <= TOLERANCE_SD * sd, (wire, name, own[name], sd)
     assert content["rig_fit"]["sensor_bias_N_per_wire_sd"] == pytest.approx(list(noisy_fit.sd("sensor_bias_N")))
-    assert loop.residual_friction_N == pytest.approx(noisy_fit.common[FITTED.index("residual_friction_N")])
+    shared = np.array(content["rig_fit"]["effective_mass_kg_refined"])
+    assert shared[0] == shared[1] and abs(shared[0] - 0.3) <= TOLERANCE_SD * content["rig_fit"][
+        "effective_mass_kg_refined_sd"][0]
+    overrides = [f"rig.{key}={value!r}" for key, value in keys.shared.items()] + [
+        f"rig.per_wire.{wire}.{key}={value!r}" for wire, own in keys.per_wire.items() for key, value in own.items()]
+    scenario = load_scenario(SCENARIO, overrides)
+    values = noisy_fit.rig_values(setup.rig, len(setup.arms))
+    loaded = make_setup(scenario).rig_values
+    for name in FITTED:
+        assert np.allclose(getattr(loaded.loops, name), getattr(values.loops, name)), name
     with pytest.raises(InputError, match="exists"):
         write_fit(path, noisy_fit, "RUN")
 
@@ -180,6 +201,11 @@ def test_rig_overrides_change_one_wire(setup: Setup) -> None:
     assert rig.tension_loop.pulley_friction_N == 2.0
     assert list(values.loops.residual_friction_N) == pytest.approx([0.1, 0.1])
     assert list(values.loops.sensor_bias_N) == [0.0, 0.2]
+    own = replace(setup, scenario=replace(setup.scenario, wire_loops={"gimbal_J2": {"pulley_friction_N": 3.0,
+                                                                                    "sensor_bias_N": 0.4}}))
+    values = rig_with(own, {"pulley_friction_N": 2.0, "sensor_bias_N[gimbal_J2]": 0.2})[1]
+    assert list(values.loops.residual_friction_N) == pytest.approx([0.15, 0.1])
+    assert list(values.loops.sensor_bias_N) == [0.2, 0.0]
     assert parse_assignments("--rig", ["a=1", "a=2.5"]) == {"a": 2.5}
     with pytest.raises(InputError, match="--rig 'a=x': the value 'x' is not a number"):
         parse_assignments("--rig", ["a=x"])
@@ -193,6 +219,8 @@ def test_refine_converges_trial_to_trial(run_dir: Path, tmp_path: Path) -> None:
     log0 = read_log(run_trial(run_dir, tmp_path / "0.csv", truth, TYPICAL_NOISE, seed=10))
     q_space = np.load(run_dir / "verification.npz")["q_space"]
     error0 = float(np.abs(log0.q - q_space).max())
+    fit = identify([Path(log0.source)], run_dir)
+    assert fit.differing() == () and "per_wire" not in tomllib.loads(fit.toml("RUN"))["rig"]
     assert refine(run_dir, Path(log0.source), tmp_path / "run1") == 0
     log1 = read_log(run_trial(tmp_path / "run1", tmp_path / "1.csv", truth, TYPICAL_NOISE, seed=11))
     error1 = float(np.abs(log1.q - q_space).max())
@@ -205,19 +233,62 @@ def test_refine_converges_trial_to_trial(run_dir: Path, tmp_path: Path) -> None:
     assert first["torque_vs_schedule_Nm"] < 1e-8
     name = "residual_friction_N"
     sd1, sd2 = first["fit"]["common_sd"][name], second["fit"]["common_sd"][name]
-    assert second["fused"]["sd"][name] == pytest.approx(1.0 / math.sqrt(sd1**-2 + sd2**-2))
-    assert report["rig_model"][name] == pytest.approx(0.1, abs=TOLERANCE_SD * second["fused"]["sd"][name])
+    assert second["fused"]["sd"][name] == pytest.approx([1.0 / math.sqrt(sd1**-2 + sd2**-2)] * 2)
+    assert report["rig_model"]["per_wire"] == {} and report["scenario"]["rig"]["per_wire"] == {}
+    assert report["rig_model"]["shared"][name] == pytest.approx(0.1, abs=TOLERANCE_SD * second["fused"]["sd"][name][0])
     assert report["scenario"]["rig"]["uncertainty"]["friction_rel"] < 0.2
 
 
-def test_refine_refuses_one_model_for_wires_that_differ(run_dir: Path, tmp_path: Path) -> None:
-    log = run_trial(run_dir, tmp_path / "biased.csv", TRUTH, TYPICAL_NOISE, seed=4)
-    assert refine(run_dir, log, tmp_path / "refused") == 1
-    report = json.loads((tmp_path / "refused" / "report.json").read_text())
-    assert report["status"] == "failed" and "the wires differ in" in report["message"]
-    assert report["trials"][-1]["fit"]["differing"] == ["friction_velocity_m_s", "sensor_bias_N"]
-    assert report["trials"][-1]["fit"]["per_wire"]["sensor_bias_N"][0] == pytest.approx(0.3, abs=0.01)
-    assert not (tmp_path / "refused" / "plan.npz").exists()
+PER_WIRE_TRUTH = {"residual_friction_N": 0.05, "effective_mass_kg": 0.2, "friction_velocity_m_s": 0.005,
+                  "sensor_bias_N": 0.0, "residual_friction_N[gimbal_J2]": 0.1, "sensor_bias_N[gimbal_tip]": 0.3}
+"""A rig whose wires differ: the joint-2 wire's residual friction twice the model's (0.05 N), a 0.3 N bias on
+the tip wire's sensor; every fitted value given, so that each trial meets the same rig whatever its run's model."""
+
+
+def test_refine_gives_each_wire_its_own_values(run_dir: Path, tmp_path: Path) -> None:
+    """Wires that differ get their own values: the refined schedule reaches the fidelity limit in the
+    second trial, and report.json says which wire got which value, as scenario keys that read back."""
+    q_space = np.load(run_dir / "verification.npz")["q_space"]
+    limit = load_run(run_dir).setup.scenario.limits.fidelity_rad
+    log0 = run_trial(run_dir, tmp_path / "0.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=20)
+    assert refine(run_dir, log0, tmp_path / "run1") == 0
+    log1 = run_trial(tmp_path / "run1", tmp_path / "1.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=21)
+    errors = [float(np.abs(read_log(log).q - q_space).max()) for log in (log0, log1)]
+    assert errors[0] > 0.05 and errors[1] < limit, errors
+    report = json.loads((tmp_path / "run1" / "report.json").read_text())
+    assert report["status"] == "ok" and report["trials"][0]["fit"]["differing"] == ["residual_friction_N",
+                                                                                    "sensor_bias_N"]
+    model, sd = report["rig_model"], report["trials"][0]["fused"]["sd"]
+    assert set(model["shared"]) == {"effective_mass_kg", "friction_velocity_m_s"}
+    for w, (wire, friction, bias) in enumerate((("gimbal_J2", 0.1, 0.0), ("gimbal_tip", 0.05, 0.3))):
+        own = model["per_wire"][wire]
+        assert own["residual_friction_N"] == pytest.approx(friction, abs=TOLERANCE_SD * sd["residual_friction_N"][w])
+        assert own["sensor_bias_N"] == pytest.approx(bias, abs=TOLERANCE_SD * sd["sensor_bias_N"][w])
+        assert set(report["scenario"]["rig"]["per_wire"][wire]) == {"pulley_friction_N", "sensor_bias_N"}
+    refined = load_run(tmp_path / "run1").setup
+    assert scenario_from_resolved(report["scenario"], "report.json") == refined.scenario
+    assert list(refined.rig_values.loops.residual_friction_N) == pytest.approx([0.1, 0.05], rel=0.1)
+    assert refine(tmp_path / "run1", log1, tmp_path / "run2") == 0
+    second = json.loads((tmp_path / "run2" / "report.json").read_text())["trials"]
+    assert [trial["joint_error_vs_space_rad"] for trial in second] == pytest.approx(errors)
+    first_sd, second_sd = (np.array(trial["fit"]["refined_sd"]["sensor_bias_N"]) for trial in second)
+    assert second[1]["fused"]["sd"]["sensor_bias_N"] == pytest.approx(list((first_sd**-2 + second_sd**-2) ** -0.5))
+
+
+def test_bad_per_wire_rig_keys_exit_2(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A per-wire key is checked like every scenario key: on the command line, and in a run's report.json."""
+    assert main(["plan", SCENARIO, "--set", "rig.per_wire.gimbal_J9.sensor_bias_N=0.1", "--out",
+                 str(tmp_path / "plan"), "--no-plots"]) == 2
+    assert "--set: rig.per_wire.gimbal_J9 = {'sensor_bias_N': 0.1}: unknown wire; allowed wires: gimbal_J2, " \
+           "gimbal_tip" in capsys.readouterr().err
+    damaged = tmp_path / "damaged"
+    shutil.copytree(run_dir, damaged)
+    report = json.loads((damaged / "report.json").read_text())
+    report["scenario"]["rig"]["per_wire"] = {"gimbal_tip": {"sensor_bias_N": 25.0}}
+    (damaged / "report.json").write_text(json.dumps(report))
+    assert main(["trial", str(damaged), "--out", str(tmp_path / "log.csv")]) == 2
+    assert (f"{damaged / 'report.json'}: rig.per_wire.gimbal_tip.sensor_bias_N = 25.0: out of range: allowed a "
+            f"number (N) in [-20, 20]") in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

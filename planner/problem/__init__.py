@@ -16,7 +16,11 @@ names where they are not SI-obvious)::
     [weights]                # effort, base_attitude, smoothness, all in [0, 1e6]
     [limits]                 # torque_scale, speed_scale, gravity_margin_Nm, inclination_rad,
                              # tension_margin_N
-    [rig]                    # suspension_height_m
+    [rig]                    # suspension_height_m; the tension servos: pulley_friction_N,
+                             # friction_compensation, friction_velocity_m_s, effective_mass_kg, sensor_bias_N
+    [rig.uncertainty]        # friction_rel, pulley_inertia_rel, tension_bias_N, servo_bandwidth_rel
+    [rig.per_wire."left/gimbal_J3"]   # per wire (its gimbal frame): the tension-servo keys of [rig]
+                             # in which that wire differs (e.g. sensor_bias_N = 0.3)
 
 Defaults: ``robot = "dual-arm"``; ``base = "free-floating"`` for the dual-arm
 robot and URDF files, ``"fixed"`` for the others; ``duration = 4.0``;
@@ -69,6 +73,7 @@ from planner.problem.schema import (
     LIMIT_RANGES,
     MAX_WEIGHT,
     RIG_KEYS,
+    TENSION_LOOP_RANGES,
     TOP_KEYS,
 )
 from planner.problem.targets import ResolvedTargets, resolve_targets
@@ -77,7 +82,7 @@ from planner.problem.timing import FINE_STEP_S, MAX_DURATION_S, least_duration_s
 __all__ = [
     "BASE_MODES", "BUILTIN_DIR", "BUILTIN_ROBOTS", "DEFAULT_DURATION_S", "DEFAULT_KNOTS", "DEFAULT_SCENARIO",
     "FINE_STEP_S", "FIXED_ONLY_ROBOTS", "GOAL_KEYS", "KNOTS_RANGE", "LIMIT_RANGES", "MAX_DURATION_S", "MAX_WEIGHT",
-    "MINIMUM_TIME", "RIG_EXTENT_M", "RIG_KEYS", "TOP_KEYS", "TWO_LINK_ARM", "ArmGoal", "Limits", "ResolvedTargets",
-    "RigUncertainty", "RobotArm", "Scenario", "Weights", "builtin_scenarios", "highest_gimbal_m", "least_duration_s",
-    "load_scenario", "resolve_targets", "robot_arms", "scenario_from_resolved",
+    "MINIMUM_TIME", "RIG_EXTENT_M", "RIG_KEYS", "TENSION_LOOP_RANGES", "TOP_KEYS", "TWO_LINK_ARM", "ArmGoal",
+    "Limits", "ResolvedTargets", "RigUncertainty", "RobotArm", "Scenario", "Weights", "builtin_scenarios",
+    "highest_gimbal_m", "least_duration_s", "load_scenario", "resolve_targets", "robot_arms", "scenario_from_resolved",
 ]

@@ -25,8 +25,9 @@ BUILTIN_DIR = Path(__file__).resolve().parent.parent.parent / "scenarios"
 
 DEFAULT_SCENARIO = "dual-arm-reach"
 
-BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-"""One part of an override's dotted KEY (a TOML bare key)."""
+BARE_KEY = re.compile(r"[A-Za-z0-9_/-]+")
+"""One part of an override's dotted KEY (a TOML bare key, or a wire's name with its ``/``:
+``rig.per_wire.left/gimbal_J3.sensor_bias_N``)."""
 
 RESOLVED_ONLY_KEYS = ("name", "source", "overrides")
 """Keys of :meth:`Scenario.to_dict` that are not part of the TOML schema."""
@@ -88,8 +89,8 @@ def override_key(text: str) -> list[str]:
     parts = [p.strip() for p in key.split(".")]
     if not sep or not all(BARE_KEY.fullmatch(p) for p in parts):
         raise ScenarioError(OVERRIDE_FILE, key.strip() or "<override>", text,
-                            "allowed KEY=VALUE with KEY a dotted path of bare keys (letters, digits, _ and -), "
-                            "e.g. limits.torque_scale=0.5")
+                            "allowed KEY=VALUE with KEY a dotted path of bare keys (letters, digits, _, - and the / "
+                            "of a wire's name), e.g. limits.torque_scale=0.5")
     return parts
 
 

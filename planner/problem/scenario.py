@@ -23,7 +23,7 @@ TWO_LINK_ARM = "arm"
 
 TENSION_LOOP_KEYS = ("pulley_friction_N", "friction_compensation", "friction_velocity_m_s", "effective_mass_kg",
                      "sensor_bias_N")
-"""The tension servos' values a scenario's ``[rig]`` may set."""
+"""The tension servos' values a scenario's ``[rig]`` may set, and each wire's table of ``[rig.per_wire]``."""
 
 MINIMUM_TIME = "min"
 """The ``duration`` of a minimum-time scenario."""
@@ -151,6 +151,8 @@ class Scenario:
     - rig_uncertainty: the rig's declared uncertainty (:class:`RigUncertainty`).
     - tension_loop: the tension servos' model (``[rig]`` pulley friction, its compensation and
       smoothing speed, effective mass, sensor bias; e.g. as ``spacebed identify`` fitted them).
+    - wire_loops: wire (gimbal frame) -> the tension-servo keys (:data:`TENSION_LOOP_KEYS`) in which
+      that wire's servo differs from ``tension_loop`` (``[rig.per_wire]``; units as in ``[rig]``).
     - overrides: the ``KEY=VALUE`` overrides applied, in order.
     """
 
@@ -170,6 +172,7 @@ class Scenario:
     suspension_height_m: float = RigParams().suspension_height_m
     rig_uncertainty: RigUncertainty = field(default_factory=RigUncertainty)
     tension_loop: TensionLoopParams = field(default_factory=TensionLoopParams)
+    wire_loops: dict[str, dict[str, float]] = field(default_factory=dict)
     overrides: tuple[str, ...] = ()
 
     @property
@@ -187,7 +190,8 @@ class Scenario:
         return build_robot(self.robot, self.urdf, self.floating)
 
     def rig_params(self) -> RigParams:
-        """The default rig with the scenario's suspension height and tension margin."""
+        """The default rig with the scenario's suspension height, tension margin and ``[rig]`` tension
+        servo (each wire's own: :attr:`planner.setup.Setup.rig_values`)."""
         return RigParams(suspension_height_m=self.suspension_height_m, tension_loop=self.tension_loop,
                          wires=WireParams(taut_margin_N=self.limits.tension_margin_N))
 
@@ -214,6 +218,8 @@ class Scenario:
         content["limits"] = {f.name: getattr(self.limits, f.name) for f in fields(Limits)}
         content["rig"] = {"suspension_height_m": self.suspension_height_m,
                           **{name: getattr(self.tension_loop, name) for name in TENSION_LOOP_KEYS},
+                          "per_wire": {wire: {name: keys[name] for name in TENSION_LOOP_KEYS if name in keys}
+                                       for wire, keys in self.wire_loops.items()},
                           "uncertainty": {f.name: getattr(self.rig_uncertainty, f.name)
                                           for f in fields(RigUncertainty)}}
         return content

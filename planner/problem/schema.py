@@ -61,9 +61,10 @@ TENSION_LOOP_RANGES = {
     "sensor_bias_N": Range("N", -20.0, 20.0),
 }
 """The tension servos' keys of ``[rig]`` (common to every wire; what ``spacebed identify`` fits), in the
-order of :data:`planner.problem.scenario.TENSION_LOOP_KEYS`."""
+order of :data:`planner.problem.scenario.TENSION_LOOP_KEYS`; each wire's table of ``[rig.per_wire]``
+takes the same keys and ranges."""
 
-RIG_KEYS = ("suspension_height_m", "uncertainty", *TENSION_LOOP_RANGES)
+RIG_KEYS = ("suspension_height_m", "uncertainty", "per_wire", *TENSION_LOOP_RANGES)
 
 DEFAULT_DURATION_S = 4.0
 DEFAULT_KNOTS = 40
@@ -153,6 +154,24 @@ def _tension_loop(ctx: Context, value: object) -> TensionLoopParams:
                                            for name, allowed in TENSION_LOOP_RANGES.items() if name in section})
 
 
+def _wire_loops(ctx: Context, value: object, robot: RobotModel) -> dict[str, dict[str, float]]:
+    """``[rig.per_wire]``: per wire, named by its gimbal frame, the tension-servo keys of ``[rig]`` in
+    which its servo differs from the others, each in the range ``[rig]`` allows."""
+    wires = tuple(robot.gimbal_frames)
+    section = table(ctx, "rig", value, RIG_KEYS).get("per_wire", {})
+    expected = f"a table of wires ({', '.join(wires)}), each a table with keys {', '.join(TENSION_LOOP_RANGES)}"
+    if not isinstance(section, dict):
+        ctx.fail("rig.per_wire", section, f"wrong type: allowed {expected}")
+    loops = {}
+    for wire, item in section.items():
+        if wire not in wires:
+            ctx.fail(f"rig.per_wire.{wire}", item, f"unknown wire; allowed wires: {', '.join(wires)}")
+        keys = table(ctx, f"rig.per_wire.{wire}", item, tuple(TENSION_LOOP_RANGES))
+        loops[wire] = {name: number(ctx, f"rig.per_wire.{wire}.{name}", keys[name], allowed)
+                       for name, allowed in TENSION_LOOP_RANGES.items() if name in keys}
+    return loops
+
+
 def _rig(ctx: Context, value: object, robot: RobotModel) -> float:
     section = table(ctx, "rig", value, RIG_KEYS)
     height = section.get("suspension_height_m", RigParams().suspension_height_m)
@@ -236,4 +255,5 @@ def build_scenario(raw: dict[str, Any], ctx: Context, name: str, source: Path | 
         suspension_height_m=_rig(ctx, raw.get("rig", {}), robot),
         rig_uncertainty=_uncertainty(ctx, table(ctx, "rig", raw.get("rig", {}), RIG_KEYS).get("uncertainty", {})),
         tension_loop=_tension_loop(ctx, raw.get("rig", {})),
+        wire_loops=_wire_loops(ctx, raw.get("rig", {}), robot),
         overrides=overrides)

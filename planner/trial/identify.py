@@ -8,8 +8,10 @@ driven by the measured pay-out, and the arm's momentum balance, where alone the 
 shows.  The tension servo's natural frequency, damping and friction compensation stay
 the model's.  Each channel is weighted by its residual's RMS (a first fit with the
 model's values gives the weights, a second the values); the standard deviations are
-the Gauss-Newton covariance scaled by the residual.  The fit is made twice: every wire
-its own values, and one value for all wires (:class:`planner.trial.rig_fit.RigFit`).
+the Gauss-Newton covariance scaled by the residual.  The fit is made three times
+(:class:`planner.trial.rig_fit.RigFit`): every wire its own values; one value for all wires;
+and the refined rig model's, each wire its own values of the quantities in which the wires
+differ beyond their noise (:func:`planner.trial.rig_fit.differing`), one value for all of the others.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from planner.trial.channels import (
     tension_channel,
 )
 from planner.trial.log import TrialLog, fitted_to, read_log
-from planner.trial.rig_fit import FITTED, RigFit
+from planner.trial.rig_fit import FITTED, RigFit, differing
 from planner.trial.run_source import load_run
 
 MIN_ROWS = 2 * max(DERIVATIVE_WINDOW, ARM_STRIDE)
@@ -116,44 +118,58 @@ def _rms(parts: list[np.ndarray]) -> np.ndarray:
 VELOCITY = FITTED.index("friction_velocity_m_s")
 """The smoothing speed is fitted as its logarithm, which keeps it positive without bounds."""
 
-COMMON_BOUNDS = (np.array([0.0, 0.0, np.log(1e-4), -20.0]), np.array([20.0, 50.0, np.log(0.1), 20.0]))
-"""Bounds of the common fit (:data:`FITTED` order; kg, N, log m/s, N): where the wires differ, one
-value for all of them fits badly and, unbounded, could run off."""
+SHARED_BOUNDS = (np.array([0.0, 0.0, np.log(1e-4), -20.0]), np.array([20.0, 50.0, np.log(0.1), 20.0]))
+"""Bounds of a value shared by every wire (:data:`FITTED` order; kg, N, log m/s, N): where the wires
+differ, one value for all of them fits badly and, unbounded, could run off."""
 
 
 @dataclass(frozen=True)
 class _Layout:
-    """How the fitted vector maps onto the values (4, nw): each wire its own, or one for all;
-    the smoothing speed as its logarithm."""
+    """How the fitted vector maps onto the values (4, nw): per quantity of :data:`FITTED`, one value
+    for every wire (``shared``) or each wire its own; the smoothing speed as its logarithm."""
 
     nw: int
-    common: bool
+    shared: tuple[bool, ...]
+
+    def _split(self, x: np.ndarray) -> list[np.ndarray]:
+        sizes = [1 if shared else self.nw for shared in self.shared]
+        return np.split(x, np.cumsum(sizes)[:-1])
 
     def values(self, x: np.ndarray) -> np.ndarray:
-        values = np.repeat(x[:, None], self.nw, axis=1) if self.common else x.reshape(4, self.nw).copy()
+        values = np.array([np.broadcast_to(part, self.nw) for part in self._split(x)], dtype=float)
         values[VELOCITY] = np.exp(values[VELOCITY])
         return values
 
     def vector(self, values: np.ndarray) -> np.ndarray:
         logged = np.array(values, dtype=float)
         logged[VELOCITY] = np.log(logged[VELOCITY])
-        return logged.mean(axis=1) if self.common else logged.ravel()
+        return np.concatenate([row.mean(keepdims=True) if shared else row for row, shared in zip(logged, self.shared)])
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Bounds of the fitted vector: the shared values' (:data:`SHARED_BOUNDS`); None where no value is shared."""
+        if not any(self.shared):
+            return None
+
+        def ends(bound: np.ndarray, free: float) -> np.ndarray:
+            return np.concatenate([[bound[i]] if shared else np.full(self.nw, free)
+                                   for i, shared in enumerate(self.shared)])
+        return ends(SHARED_BOUNDS[0], -np.inf), ends(SHARED_BOUNDS[1], np.inf)
 
     def columns(self, jacobian: np.ndarray, values: np.ndarray) -> np.ndarray:
         full = jacobian.reshape(jacobian.shape[0], 4, self.nw).copy()
         full[:, VELOCITY] *= values[VELOCITY]
-        return full.sum(axis=2) if self.common else full.reshape(jacobian.shape[0], -1)
+        return np.hstack([full[:, i].sum(axis=1, keepdims=True) if shared else full[:, i]
+                          for i, shared in enumerate(self.shared)])
 
     def deviations(self, values: np.ndarray, sd: np.ndarray) -> np.ndarray:
-        """Standard deviations (4, nw) or (4,) of the values from those of the fitted vector."""
-        shaped = sd.copy() if self.common else sd.reshape(4, self.nw).copy()
-        shaped[VELOCITY] *= values[VELOCITY, 0] if self.common else values[VELOCITY]
+        """Standard deviations (4, nw) of the values from those of the fitted vector."""
+        shaped = np.array([np.broadcast_to(part, self.nw) for part in self._split(sd)], dtype=float)
+        shaped[VELOCITY] *= values[VELOCITY]
         return shaped
 
 
 def _solve(data: _Data, layout: _Layout, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The least-squares values (4, nw) from ``start`` (4, nw), and their standard deviations
-    ((4, nw), or (4,) for one value for all wires)."""
+    """The least-squares values (4, nw) from ``start`` (4, nw), and their standard deviations (4, nw)."""
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def problem(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -167,10 +183,10 @@ def _solve(data: _Data, layout: _Layout, start: np.ndarray) -> tuple[np.ndarray,
 
     fun: Callable[[np.ndarray], np.ndarray] = lambda x: problem(x)[0]   # noqa: E731
     jac: Callable[[np.ndarray], np.ndarray] = lambda x: problem(x)[1]   # noqa: E731
-    x0 = layout.vector(start)
-    if layout.common:
-        x0 = np.clip(x0, *COMMON_BOUNDS)
-        solution = least_squares(fun, x0, jac=jac, bounds=COMMON_BOUNDS, method="trf", x_scale="jac",
+    x0, bounds = layout.vector(start), layout.bounds()
+    if bounds is not None:
+        x0 = np.clip(x0, *bounds)
+        solution = least_squares(fun, x0, jac=jac, bounds=bounds, method="trf", x_scale="jac",
                                  xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE, max_nfev=MAX_EVALUATIONS)
     else:
         solution = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac", xtol=TOLERANCE, ftol=TOLERANCE,
@@ -201,18 +217,25 @@ def fit_rig(logs: Sequence[TrialLog], setup: Setup) -> RigFit:
                       model.sensor_bias_N])
     data = _Data(tuple(tension_channel(log, setup, loop) for log in fitted),
                  tuple(arm_channel(log, setup) for log in fitted), loop, np.ones(nw), np.ones(1))
-    per_wire_layout, common_layout = _Layout(nw, common=False), _Layout(nw, common=True)
     values = np.repeat(start[:, None], nw, axis=1)
     for _ in range(2):
         tension_res, arm_res = data.residuals(values)
         data = data.weighted(_rms(tension_res), _rms(arm_res))
-        values, sd = _solve(data, per_wire_layout, values)
-    common, common_sd = _solve(data, common_layout, values)
+        values, sd = _solve(data, _Layout(nw, (False,) * len(FITTED)), values)
+    common, common_sd = _solve(data, _Layout(nw, (True,) * len(FITTED)), values)
+    shared = tuple(name not in differing(values, sd) for name in FITTED)
+    if all(shared):
+        refined, refined_sd = common, common_sd
+    elif not any(shared):
+        refined, refined_sd = values, sd
+    else:
+        refined, refined_sd = _solve(data, _Layout(nw, shared), values)
     tension_res, arm_res = data.residuals(values)
     return RigFit(wire_names=tuple(setup.robot.gimbal_frames), per_wire=values,
-                  per_wire_sd=sd, common=common[:, 0], common_sd=common_sd,
-                  tension_rms_N=_rms(tension_res), arm_rms_Nms=_rms(arm_res), logs=tuple(log.source for log in logs),
-                  rows=sum(log.rows for log in fitted), model=model, seconds=time.perf_counter() - started)
+                  per_wire_sd=sd, common=common[:, 0], common_sd=common_sd[:, 0], refined=refined,
+                  refined_sd=refined_sd, tension_rms_N=_rms(tension_res), arm_rms_Nms=_rms(arm_res),
+                  logs=tuple(log.source for log in logs), rows=sum(log.rows for log in fitted), model=model,
+                  seconds=time.perf_counter() - started)
 
 
 def identify(logs: Sequence[Path], run_dir: Path) -> RigFit:

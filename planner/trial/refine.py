@@ -7,9 +7,11 @@ measures the rig: refine identifies its tension servos from the log
 the run's ``report.json`` (inverse-variance weights: the rig is taken as unchanged
 between trials), re-derives the schedule on the refined rig model, re-verifies the plan
 and writes a complete run folder whose ``report.json`` carries the trial history.  The refined
-rig model takes one value for every wire (the common fit); where the log shows the wires
-differing beyond their noise (:meth:`planner.trial.rig_fit.RigFit.differing`) refine refuses,
-as one value would misdescribe the rig, until per-wire rig values reach the verification.
+rig model gives every wire its own values of the quantities in which a trial showed the wires
+differing beyond their noise (:meth:`planner.trial.rig_fit.RigFit.differing`: the scenario's
+``[rig.per_wire]``, which the compensation and the verification simulate wire by wire) and one
+value for every wire of the others (``[rig]``); ``report.json``'s ``rig_model`` says which wire
+got which value.
 
 Why a re-identified model and not iterative learning control on the joint error: the
 rig's disturbance is a function of a few values per wire that a log measures directly
@@ -63,7 +65,8 @@ SMALLEST_SD = 1e-150
 
 @dataclass(frozen=True)
 class Fused:
-    """The rig values (4,) of :data:`FITTED` and their standard deviations (4,) from every trial."""
+    """The rig values (4, nw) of :data:`FITTED`, wire by wire, and their standard deviations (4, nw)
+    from every trial."""
 
     values: np.ndarray
     sd: np.ndarray
@@ -78,30 +81,47 @@ def _number(where: str, value: object) -> float:
     return float(value)
 
 
-def earlier_trials(report: dict[str, object], source: str, wires: tuple[str, ...]) -> tuple[list[object], list[Fused]]:
-    """The trial history of a run's ``report`` (``trials``) and each trial's common fit;
+def _per_wire(where: str, value: object, nw: int) -> np.ndarray:
+    """A stored fitted quantity, (nw,): a list of one value per wire, or one number for every wire
+    (the common fit, as histories written before per-wire rig models keep it)."""
+    items = value if isinstance(value, list) else [value] * nw
+    if len(items) != nw:
+        raise InputError(f"{where}: {value!r}: {nw} values, one per wire, expected")
+    return np.array([_number(f"{where}[{i}]", item) for i, item in enumerate(items)])
+
+
+def earlier_trials(report: dict[str, object], source: str,
+                   wires: tuple[str, ...]) -> tuple[list[object], list[Fused], set[str]]:
+    """The trial history of a run's ``report`` (``trials``), each trial's refined fit (its common fit
+    where the history has none) and the quantities any trial found differing between the wires;
     InputError naming the key where the history is damaged or belongs to other wires."""
     history = report.get("trials", [])
     if not isinstance(history, list):
         raise InputError(f"{source}: trials: a list of trials expected, found {type(history).__name__}")
-    fits = []
+    fits, differing = [], set()
     for i, entry in enumerate(history):
+        where = f"{source}: trials[{i}].fit"
         fit = entry.get("fit") if isinstance(entry, dict) else None
-        if not isinstance(fit, dict) or not all(isinstance(fit.get(k), dict) for k in ("common", "common_sd")):
-            raise InputError(f"{source}: trials[{i}].fit: an object with 'common' and 'common_sd' expected")
+        kind = "refined" if isinstance(fit, dict) and "refined" in fit else "common"
+        if not isinstance(fit, dict) or not all(isinstance(fit.get(k), dict) for k in (kind, f"{kind}_sd")):
+            raise InputError(f"{where}: an object with 'refined' and 'refined_sd' (or 'common' and 'common_sd') "
+                             f"expected")
         if fit.get("wires") != list(wires):
-            raise InputError(f"{source}: trials[{i}].fit.wires = {fit.get('wires')!r}: the run's wires "
-                             f"{list(wires)} expected")
-        fits.append(Fused(np.array([_number(f"{source}: trials[{i}].fit.common.{name}", fit["common"].get(name))
-                                    for name in FITTED]),
-                          np.array([_number(f"{source}: trials[{i}].fit.common_sd.{name}",
-                                            fit["common_sd"].get(name)) for name in FITTED])))
-    return list(history), fits
+            raise InputError(f"{where}.wires = {fit.get('wires')!r}: the run's wires {list(wires)} expected")
+        named = fit.get("differing", [])
+        if not isinstance(named, list) or not all(isinstance(name, str) and name in FITTED for name in named):
+            raise InputError(f"{where}.differing = {named!r}: a list of fitted quantities ({', '.join(FITTED)}) "
+                             f"expected")
+        differing |= set(named)
+        fits.append(Fused(*(np.array([_per_wire(f"{where}.{kind}{suffix}.{name}", table.get(name), len(wires))
+                                      for name in FITTED])
+                            for suffix, table in (("", fit[kind]), ("_sd", fit[f"{kind}_sd"])))))
+    return list(history), fits, differing
 
 
 def fuse(fits: list[Fused]) -> Fused:
-    """Inverse-variance weighted values of independent fits of one rig; a value no fit determines
-    (infinite sd) keeps the latest fit's value and an infinite sd."""
+    """Inverse-variance weighted values of independent fits of one rig, wire by wire; a value no fit
+    determines (infinite sd) keeps the latest fit's value and an infinite sd."""
     values, sd = np.array([f.values for f in fits]), np.array([f.sd for f in fits])
     weight = np.where(np.isfinite(sd), 1.0 / np.maximum(sd, SMALLEST_SD) ** 2, 0.0)
     total = weight.sum(axis=0)
@@ -111,44 +131,54 @@ def fuse(fits: list[Fused]) -> Fused:
                  np.where(determined, 1.0 / np.sqrt(np.where(determined, total, 1.0)), math.inf))
 
 
-def refined_setup(setup: Setup, fit: RigFit, fused: Fused) -> Setup:
-    """``setup`` on the rig model with the fused values, its declared rig uncertainty narrowed to
-    :data:`UNCERTAINTY_SD` standard deviations (within what a scenario accepts)."""
-    fitted = replace(fit, common=fused.values, common_sd=fused.sd)
-    mass, residual, _, _ = (abs(float(x)) for x in fused.values)
-    sd_mass, sd_friction, _, sd_bias = (float(x) for x in fused.sd)
+def refined_setup(setup: Setup, fit: RigFit, fused: Fused, per_wire: tuple[str, ...]) -> Setup:
+    """``setup`` on the rig model with the fused values, each wire its own of the quantities
+    ``per_wire`` (``[rig.per_wire]``), one for every wire of the others (``[rig]``); its declared rig
+    uncertainty narrowed to :data:`UNCERTAINTY_SD` standard deviations of the least determined wire
+    (within what a scenario accepts)."""
+    keys = fit.rig_keys(fused.values, per_wire)
+    mass, residual, _, _ = np.abs(fused.values)
+    sd_mass, sd_friction, _, sd_bias = fused.sd
 
-    def relative(sd: float, value: float) -> float:
-        return MAX_RELATIVE_UNCERTAINTY if value <= 0.0 else min(MAX_RELATIVE_UNCERTAINTY, UNCERTAINTY_SD * sd / value)
+    def relative(sd: np.ndarray, value: np.ndarray) -> float:
+        ratio = np.where(value > 0.0, UNCERTAINTY_SD * sd / np.where(value > 0.0, value, 1.0), math.inf)
+        return float(min(MAX_RELATIVE_UNCERTAINTY, ratio.max()))
 
     uncertainty = RigUncertainty(friction_rel=relative(sd_friction, residual),
                                  pulley_inertia_rel=relative(sd_mass, mass),
-                                 tension_bias_N=min(MAX_BIAS_UNCERTAINTY_N, UNCERTAINTY_SD * sd_bias),
+                                 tension_bias_N=float(min(MAX_BIAS_UNCERTAINTY_N, UNCERTAINTY_SD * sd_bias.max())),
                                  servo_bandwidth_rel=setup.scenario.rig_uncertainty.servo_bandwidth_rel)
-    rig = fitted.rig(setup.rig)
-    scenario = replace(setup.scenario, rig_uncertainty=uncertainty, tension_loop=rig.tension_loop)
-    return replace(setup, rig=rig, scenario=scenario)
+    loop = replace(setup.scenario.tension_loop, **keys.shared)
+    scenario = replace(setup.scenario, rig_uncertainty=uncertainty, tension_loop=loop, wire_loops=keys.per_wire)
+    return replace(setup, rig=replace(setup.rig, tension_loop=loop), scenario=scenario)
 
 
-def trial_entry(run: TrialRun, log: TrialLog, fit: RigFit, fused: Fused,
-                q_space: np.ndarray | None) -> dict[str, object]:
+def rig_model(wires: tuple[str, ...], fused: Fused, per_wire: tuple[str, ...]) -> dict[str, object]:
+    """report.json's ``rig_model``: the fused values of :data:`FITTED` that every wire shares, and
+    each wire's own values of the quantities ``per_wire``."""
+    return {"shared": {name: float(fused.values[i, 0]) for i, name in enumerate(FITTED) if name not in per_wire},
+            "per_wire": {wire: {name: float(fused.values[i, w]) for i, name in enumerate(FITTED) if name in per_wire}
+                         for w, wire in enumerate(wires)} if per_wire else {}}
+
+
+def _finite(rows: np.ndarray) -> dict[str, list[float | None]]:
+    """Per fitted quantity, its values (nw,) with None for a non-finite one (JSON)."""
+    return {name: [float(x) if math.isfinite(x) else None for x in row] for name, row in zip(FITTED, rows)}
+
+
+def trial_entry(run: TrialRun, log: TrialLog, fit: RigFit, fused: Fused, q_space: np.ndarray) -> dict[str, object]:
     """The trial history's entry of ``log`` (a trial of ``run``'s schedule): its error against
-    the space replay ``q_space`` (K, n) rad (None: not replayed), how far its torques were from
-    the schedule, the fit and the fused rig values."""
+    the space replay ``q_space`` (K, n) rad, how far its torques were from the schedule, the fit and
+    the fused rig values."""
     schedule_rows = min(log.rows, run.tau_rig.shape[0])
-
-    def finite(values: np.ndarray) -> list[float | None]:
-        return [float(x) if math.isfinite(x) else None for x in values]
-
     fitted = fit.to_dict()
-    fitted["common_sd"] = dict(zip(FITTED, finite(fit.common_sd)))
-    fitted["per_wire_sd"] = {name: finite(fit.per_wire_sd[i]) for i, name in enumerate(FITTED)}
+    fitted["common_sd"] = {name: sd[0] for name, sd in _finite(fit.common_sd[:, None]).items()}
+    fitted["per_wire_sd"], fitted["refined_sd"] = _finite(fit.per_wire_sd), _finite(fit.refined_sd)
     return {
         "log": log.source, "run": str(run.run_dir), "rows": log.rows, "duration_s": log.duration_s,
-        "joint_error_vs_space_rad": None if q_space is None else float(np.abs(log.q - q_space[:log.rows]).max()),
+        "joint_error_vs_space_rad": float(np.abs(log.q - q_space[:log.rows]).max()),
         "torque_vs_schedule_Nm": float(np.abs(log.tau[:schedule_rows] - run.tau_rig[:schedule_rows]).max()),
-        "fit": fitted, "fused": {"values": dict(zip(FITTED, finite(fused.values))),
-                                 "sd": dict(zip(FITTED, finite(fused.sd)))},
+        "fit": fitted, "fused": {"values": _finite(fused.values), "sd": _finite(fused.sd)},
     }
 
 
@@ -165,8 +195,7 @@ def refine(run_dir: Path, log: Path, out_dir: Path, force: bool = False,
     """``spacebed refine``: identify the rig from the trial ``log`` of the run ``run_dir``, fuse it
     with the run's earlier trials, re-derive and re-verify the motor schedule on the refined
     rig model and write the run folder ``out_dir`` (``plots(folder)`` its figures).  Returns
-    the exit code: 0 verified; 1 the verification or the rig schedule failed, or the wires differ so
-    that one value for all of them does not describe the rig (report.json says which)."""
+    the exit code: 0 verified; 1 the verification or the rig schedule failed (report.json says why)."""
     out = Path(out_dir)
     check_out_dir(out, force)
     started = time.perf_counter()
@@ -174,18 +203,15 @@ def refine(run_dir: Path, log: Path, out_dir: Path, force: bool = False,
     trial = fitted_to(read_log(Path(log)), run.setup)
     fit = fit_rig([trial], run.setup)
     report_path = str(run.run_dir / "report.json")
-    history, earlier = earlier_trials(run.report, report_path, fit.wire_names)
-    fused = fuse([*earlier, Fused(fit.common, fit.common_sd)])
+    history, earlier, differed = earlier_trials(run.report, report_path, fit.wire_names)
+    fused = fuse([*earlier, Fused(fit.refined, fit.refined_sd)])
+    per_wire = tuple(name for name in FITTED if name in differed | set(fit.differing()))
     print(f"[1/3] trial {len(earlier)}: {trial.rows} rows fitted in {fit.seconds:.2f} s", flush=True)
     for line in fit.summary():
         print(f"      {line}")
-    if fit.differing():
-        history.append(trial_entry(run, trial, fit, fused, None))
-        return _failed(out, force, run.setup, run, history,
-                       f"the wires differ in {', '.join(fit.differing())} beyond their noise: a rig model with one "
-                       f"value for every wire would misdescribe the rig, and per-wire models do not reach the "
-                       f"verification yet; the per-wire fit is in trials[-1].fit")
-    setup = refined_setup(run.setup, fit, fused)
+    if per_wire:
+        print(f"      refined rig model: each wire its own {', '.join(per_wire)} (in this or an earlier trial)")
+    setup = refined_setup(run.setup, fit, fused, per_wire)
     try:
         schedule = plan_rig_schedule(setup, run.plan)
     except SuspensionReachError as error:
@@ -196,7 +222,7 @@ def refine(run_dir: Path, log: Path, out_dir: Path, force: bool = False,
     status = PlanStatus.OK if verification.ok else PlanStatus.FAILED
     report = report_dict(setup, run.plan, status, verification.limits, verification, verification.message)
     report |= {"trials": history, "refined_from": str(run.run_dir),
-               "rig_model": {name: float(x) for name, x in zip(FITTED, fused.values)}}
+               "rig_model": rig_model(fit.wire_names, fused, per_wire)}
     write_run(out, force, report, setup, run.plan, schedule, verification, plots=plots, kind="refine")
     print(f"[3/3] {status.value}: {out} in {time.perf_counter() - started:.1f} s; trial {len(earlier)} was "
           f"{float(np.abs(trial.q - verification.q_space[:trial.rows]).max()):.3g} rad from space; feed-forward "

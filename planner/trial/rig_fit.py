@@ -1,15 +1,18 @@
-"""The rig identified from trials: per-wire and common values with their standard deviations.
+"""The rig identified from trials: per-wire, common and refined values with their standard deviations.
 
 :class:`RigFit` holds, for each fitted quantity of :data:`FITTED`, every wire's value and
-standard deviation and the value all wires share (the common fit), the fit's residuals,
-and turns them into a rig model (:meth:`RigFit.rig`, :meth:`RigFit.rig_values`), a
-report entry (:meth:`RigFit.to_dict`) and the ``rig-fit.toml`` file a scenario's ``[rig]``
-keys are taken from (:meth:`RigFit.toml`).
+standard deviation, the value all wires share (the common fit), and the refined rig
+model's values (each wire its own where the wires differ beyond their noise,
+:func:`differing`, one for all of them elsewhere), the fit's residuals, and turns values
+into a scenario's keys (:meth:`RigFit.rig_keys`: ``[rig]`` and ``[rig.per_wire]``), run-time
+rig values (:meth:`RigFit.rig_values`), a report entry (:meth:`RigFit.to_dict`) and the
+``rig-fit.toml`` file a scenario's keys are taken from (:meth:`RigFit.toml`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -17,6 +20,8 @@ from scipy.stats import chi2
 
 from dynamics.params import RigParams, TensionLoopParams
 from dynamics.simulate import RigValues
+from planner.problem import TENSION_LOOP_RANGES
+from planner.setup import wire_loops
 
 FITTED = ("effective_mass_kg", "residual_friction_N", "friction_velocity_m_s", "sensor_bias_N")
 """The fitted quantities, in parameter order: pulley inertia reflected to the wire (kg), the
@@ -32,6 +37,41 @@ determine it, a pay-out that never slows near zero, can leave it anywhere)."""
 
 AGREEMENT = 0.999
 """The wires' values disagree where their spread exceeds this quantile of χ² (nw − 1 degrees of freedom)."""
+
+SCENARIO_KEYS = {"effective_mass_kg": "effective_mass_kg", "residual_friction_N": "pulley_friction_N",
+                 "friction_velocity_m_s": "friction_velocity_m_s", "sensor_bias_N": "sensor_bias_N"}
+"""The scenario's tension-servo key (``[rig]``, ``[rig.per_wire]``) of each fitted quantity (the residual
+friction is written as the pulley friction before compensation)."""
+
+
+def spread(values: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Per quantity (4,), how far the wires' values (4, nw) are from their inverse-variance weighted
+    mean with standard deviations ``sd`` (4, nw): the sum over wires of ((value − mean) / sd)², about
+    nw − 1 where the wires agree (a wire whose value the logs do not determine counts nothing)."""
+    weight = np.where(np.isfinite(sd), 1.0 / np.maximum(sd, 1e-150) ** 2, 0.0)
+    total = np.maximum(weight.sum(axis=1, keepdims=True), 1e-300)
+    mean = (weight * np.where(weight > 0.0, values, 0.0)).sum(axis=1, keepdims=True) / total
+    return (weight * (np.where(weight > 0.0, values, 0.0) - mean) ** 2).sum(axis=1)
+
+
+def differing(values: np.ndarray, sd: np.ndarray) -> tuple[str, ...]:
+    """The quantities of :data:`FITTED` whose wires' values (4, nw), with standard deviations ``sd``,
+    disagree beyond their noise (:data:`AGREEMENT`): there one value for every wire does not
+    describe the rig."""
+    if values.shape[1] < 2:
+        return ()
+    bound = chi2.ppf(AGREEMENT, values.shape[1] - 1)
+    return tuple(name for name, s in zip(FITTED, spread(values, sd)) if s > bound)
+
+
+@dataclass(frozen=True)
+class RigKeys:
+    """A rig model as a scenario's tension-servo keys (N, m/s, kg, -): ``shared``, those of ``[rig]``
+    (where a quantity is per wire, its mean over the wires); ``per_wire``, wire -> its own keys
+    (``[rig.per_wire]``) of the per-wire quantities."""
+
+    shared: dict[str, float]
+    per_wire: dict[str, dict[str, float]]
 
 
 def _floats(values: np.ndarray) -> list[float]:
@@ -59,6 +99,8 @@ class RigFit:
     - wire_names: the wires (nw,), in the run's order.
     - per_wire, per_wire_sd: (4, nw), rows in :data:`FITTED` order, each wire its own values.
     - common, common_sd: (4,), one value for every wire.
+    - refined, refined_sd: (4, nw), the refined rig model's fit: each wire its own values of the
+      quantities that differ (:meth:`differing`), one value for every wire of the others.
     - tension_rms_N (nw,): RMS of the tension channel's residual per wire (sensor noise and model error), N.
     - arm_rms_Nms (n,): RMS of the arm channel's momentum residual per arm joint, N·m·s.
     - logs: the logs fitted; rows: their rows in all; model: the rig model's tension servo
@@ -70,6 +112,8 @@ class RigFit:
     per_wire_sd: np.ndarray
     common: np.ndarray
     common_sd: np.ndarray
+    refined: np.ndarray
+    refined_sd: np.ndarray
     tension_rms_N: np.ndarray
     arm_rms_Nms: np.ndarray
     logs: tuple[str, ...]
@@ -86,21 +130,13 @@ class RigFit:
         return self.per_wire_sd[FITTED.index(name)]
 
     def spread(self) -> np.ndarray:
-        """Per quantity (4,), how far the wires' values are from their inverse-variance weighted
-        mean: the sum over wires of ((value − mean) / sd)², about nw − 1 where the wires agree
-        (a wire whose value the logs do not determine counts nothing)."""
-        weight = np.where(np.isfinite(self.per_wire_sd), 1.0 / np.maximum(self.per_wire_sd, 1e-150) ** 2, 0.0)
-        total = np.maximum(weight.sum(axis=1, keepdims=True), 1e-300)
-        mean = (weight * np.where(weight > 0.0, self.per_wire, 0.0)).sum(axis=1, keepdims=True) / total
-        return (weight * (np.where(weight > 0.0, self.per_wire, 0.0) - mean) ** 2).sum(axis=1)
+        """Per quantity (4,), the spread of the wires' own values (:func:`spread`)."""
+        return spread(self.per_wire, self.per_wire_sd)
 
     def differing(self) -> tuple[str, ...]:
-        """The quantities whose wires disagree beyond their noise (:data:`AGREEMENT`): there the
-        common fit, one value for every wire, does not describe the rig."""
-        if len(self.wire_names) < 2:
-            return ()
-        bound = chi2.ppf(AGREEMENT, len(self.wire_names) - 1)
-        return tuple(name for name, spread in zip(FITTED, self.spread()) if spread > bound)
+        """The quantities whose wires disagree beyond their noise (:func:`differing`): the refined rig
+        model gives every wire its own value of these."""
+        return differing(self.per_wire, self.per_wire_sd)
 
     def pulley_friction_N(self, residual_N: np.ndarray | float) -> np.ndarray:
         """The pulley friction before compensation (N) that leaves ``residual_N`` with the model's
@@ -108,25 +144,42 @@ class RigFit:
         kept = 1.0 - self.model.friction_compensation
         return np.asarray(residual_N, dtype=float) / (kept if kept > 0.0 else 1.0)
 
-    def loop(self) -> TensionLoopParams:
-        """The model's tension servo with the common fit's values (every wire alike)."""
-        mass, residual, velocity, bias = (float(x) for x in self.common)
-        compensation = self.model.friction_compensation if self.model.friction_compensation < 1.0 else 0.0
-        return replace(self.model, effective_mass_kg=max(mass, 0.0),
-                       pulley_friction_N=float(self.pulley_friction_N(max(residual, 0.0))),
-                       friction_compensation=compensation,
-                       friction_velocity_m_s=float(np.clip(velocity, *VELOCITY_RANGE_M_S)), sensor_bias_N=bias)
+    def _keys_of(self, name: str, values: np.ndarray) -> np.ndarray:
+        """The scenario key's values (nw,) of the fitted quantity ``name``'s ``values`` (nw,), within the
+        ranges a scenario accepts (:data:`VELOCITY_RANGE_M_S` for the smoothing speed)."""
+        key = SCENARIO_KEYS[name]
+        allowed = TENSION_LOOP_RANGES[key]
+        if name == "friction_velocity_m_s":
+            return np.clip(values, *VELOCITY_RANGE_M_S)
+        if name == "residual_friction_N":
+            values = self.pulley_friction_N(np.maximum(values, 0.0))
+        return np.clip(values, allowed.low, allowed.high)
 
-    def rig(self, rig: RigParams) -> RigParams:
-        """``rig`` with the common fit's tension servo."""
-        return replace(rig, tension_loop=self.loop())
+    def rig_keys(self, values: np.ndarray, per_wire: Sequence[str]) -> RigKeys:
+        """The scenario keys of fitted ``values`` (4, nw), each wire its own of the quantities
+        ``per_wire``; the friction compensation the model's (none where it was complete)."""
+        compensation = self.model.friction_compensation if self.model.friction_compensation < 1.0 else 0.0
+        shared: dict[str, float] = {"friction_compensation": compensation}
+        own: dict[str, dict[str, float]] = {wire: {} for wire in self.wire_names} if per_wire else {}
+        for name, row in zip(FITTED, values):
+            keys = self._keys_of(name, np.asarray(row, dtype=float))
+            shared[SCENARIO_KEYS[name]] = float(keys.mean())
+            if name in per_wire:
+                for wire, key in zip(self.wire_names, keys):
+                    own[wire][SCENARIO_KEYS[name]] = float(key)
+        return RigKeys(shared=shared, per_wire=own)
+
+    def refined_keys(self) -> RigKeys:
+        """The scenario keys of the refined rig model (:attr:`refined`)."""
+        return self.rig_keys(self.refined, self.differing())
 
     def rig_values(self, rig: RigParams, n_arms: int) -> RigValues:
-        """The run-time values of ``rig`` with every wire's own fitted values."""
-        values = RigValues.of_rig(self.rig(rig), len(self.wire_names), n_arms)
-        per_wire = {name: np.maximum(self.value(name), 0.0) for name in FITTED[:2]}
-        per_wire |= {FITTED[2]: np.clip(self.value(FITTED[2]), *VELOCITY_RANGE_M_S), FITTED[3]: self.value(FITTED[3])}
-        return replace(values, loops=replace(values.loops, **per_wire))
+        """The run-time values of ``rig`` (its tension servo replaced) with the refined rig model's
+        tension servo on every wire."""
+        keys = self.refined_keys()
+        rig = replace(rig, tension_loop=replace(self.model, **keys.shared))
+        values = RigValues.of_rig(rig, len(self.wire_names), n_arms)
+        return replace(values, loops=wire_loops(rig, keys.per_wire, self.wire_names))
 
     def to_dict(self) -> dict[str, object]:
         """The fit as JSON values (report.json's trial history)."""
@@ -136,6 +189,8 @@ class RigFit:
             "common_sd": {name: float(self.common_sd[i]) for i, name in enumerate(FITTED)},
             "per_wire": {name: _floats(self.per_wire[i]) for i, name in enumerate(FITTED)},
             "per_wire_sd": {name: _floats(self.per_wire_sd[i]) for i, name in enumerate(FITTED)},
+            "refined": {name: _floats(self.refined[i]) for i, name in enumerate(FITTED)},
+            "refined_sd": {name: _floats(self.refined_sd[i]) for i, name in enumerate(FITTED)},
             "spread": {name: float(s) for name, s in zip(FITTED, self.spread())}, "differing": list(self.differing()),
             "tension_rms_N": _floats(self.tension_rms_N), "arm_rms_Nms": _floats(self.arm_rms_Nms),
             "logs": list(self.logs), "rows": self.rows, "seconds": self.seconds,
@@ -143,48 +198,52 @@ class RigFit:
         }
 
     def toml(self, run: str) -> str:
-        """``rig-fit.toml``: ``[rig]`` keys for a scenario (the common fit), ``[rig.per_wire]`` the
-        wires' own values, ``[rig_fit]`` the standard deviations and the fit's residuals."""
-        loop = self.loop()
-        sd = dict(zip(FITTED, self.common_sd))
+        """``rig-fit.toml``: the refined rig model as a scenario's keys, ``[rig]`` (one value for every
+        wire) and, where the wires differ, ``[rig.per_wire."WIRE"]`` (each wire's own), then
+        ``[rig_fit]`` the fits' values, standard deviations and residuals."""
+        keys, per_wire = self.refined_keys(), self.differing()
         wires = ", ".join(self.wire_names)
+        owned = {SCENARIO_KEYS[name] for name in per_wire}
         lines = [
             f"# spacebed rig fit of run {run}, from {len(self.logs)} trial log(s), {self.rows} rows of 1 ms",
-            "# [rig]: keys for a scenario, every wire alike (the common fit); [rig.per_wire]: each wire's",
-            f"# own values in wire order ({wires}); [rig_fit]: one standard deviation of each value",
-            f"# (claimed: within {TOLERANCE_SD:g} of them from the truth) and the fit's residuals.",
+            "# [rig] and [rig.per_wire]: keys for a scenario, the refined rig model; the wires "
+            + (f"differ beyond their noise in {', '.join(per_wire)}, each wire's own values in [rig.per_wire]"
+               if per_wire else "agree within their noise: one value for every wire"),
+            f"# (wires {wires}); [rig_fit]: the fits (common: one value for every wire; per_wire: each its own;",
+            f"# refined: the model above) with one standard deviation (claimed: within {TOLERANCE_SD:g} of them",
+            "# from the truth) and the fit's residuals.",
             "",
             "[rig]",
-            f"pulley_friction_N = {_toml_number(loop.pulley_friction_N)}   # residual "
-            f"{_toml_number(float(self.common[1]))} N / (1 - friction_compensation)",
-            f"friction_compensation = {_toml_number(loop.friction_compensation)}   # the model's, not fitted",
-            f"friction_velocity_m_s = {_toml_number(loop.friction_velocity_m_s)}",
-            f"effective_mass_kg = {_toml_number(loop.effective_mass_kg)}",
-            f"sensor_bias_N = {_toml_number(loop.sensor_bias_N)}",
-            "",
-            "[rig.per_wire]",
-            f"pulley_friction_N = {_toml_list(self.pulley_friction_N(np.maximum(self.value(FITTED[1]), 0.0)))}",
-            f"friction_velocity_m_s = {_toml_list(self.value('friction_velocity_m_s'))}",
-            f"effective_mass_kg = {_toml_list(np.maximum(self.value('effective_mass_kg'), 0.0))}",
-            f"sensor_bias_N = {_toml_list(self.value('sensor_bias_N'))}",
+            *(f"{key} = {_toml_number(value)}" + ("   # the model's, not fitted" if key == "friction_compensation"
+                                                  else "   # mean over the wires" if key in owned else "")
+              for key, value in keys.shared.items()),
+            *(line for wire, own in keys.per_wire.items()
+              for line in ("", f"[rig.per_wire.{_toml_string(wire)}]",
+                           *(f"{key} = {_toml_number(value)}" for key, value in own.items()))),
             "",
             "[rig_fit]",
             f"wires = [{', '.join(_toml_string(w) for w in self.wire_names)}]",
             f"logs = [{', '.join(_toml_string(log) for log in self.logs)}]",
+            f"per_wire = [{', '.join(_toml_string(name) for name in per_wire)}]",
             f"tension_rms_N = {_toml_list(self.tension_rms_N)}",
             f"arm_rms_Nms = {_toml_list(self.arm_rms_Nms)}",
             *(f"{name} = {_toml_number(float(self.common[i]))}" for i, name in enumerate(FITTED)),
-            *(f"{name}_sd = {_toml_number(float(sd[name]))}" for name in FITTED),
-            *(f"{name}_per_wire = {_toml_list(self.per_wire[i])}" for i, name in enumerate(FITTED)),
-            *(f"{name}_per_wire_sd = {_toml_list(self.per_wire_sd[i])}" for i, name in enumerate(FITTED)),
+            *(f"{name}_sd = {_toml_number(float(self.common_sd[i]))}" for i, name in enumerate(FITTED)),
+            *(f"{name}_{kind} = {_toml_list(values[i])}" for kind, values in
+              (("per_wire", self.per_wire), ("per_wire_sd", self.per_wire_sd), ("refined", self.refined),
+               ("refined_sd", self.refined_sd)) for i, name in enumerate(FITTED)),
         ]
         return "\n".join(lines) + "\n"
 
     def summary(self) -> list[str]:
-        """One line per fitted quantity: common value ± sd, and each wire's."""
+        """One line per fitted quantity: common value ± sd, and each wire's; then which quantities the
+        refined rig model takes per wire."""
         out = []
         for i, name in enumerate(FITTED):
             wires = "; ".join(f"{w} {v:.4g} ± {s:.2g}" for w, v, s in
                               zip(self.wire_names, self.per_wire[i], self.per_wire_sd[i]))
             out.append(f"{name:<24}{self.common[i]:>11.5g} ± {self.common_sd[i]:<9.2g} per wire: {wires}")
+        per_wire = self.differing()
+        out.append(f"rig model: each wire its own {', '.join(per_wire)} (the wires differ beyond their noise)"
+                   if per_wire else "rig model: one value for every wire (the wires agree within their noise)")
         return out

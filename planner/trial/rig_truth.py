@@ -97,7 +97,8 @@ def _wire_index(option: str, item: str, wire: str, names: tuple[str, ...]) -> in
 def rig_with(setup: Setup, overrides: Mapping[str, float],
              option: str = "--rig") -> tuple[RigParams, RigValues]:
     """The run's rig with ``overrides`` (:data:`KEYS`) applied: its parameters (every wire's
-    values) and its run-time values per wire (one wire's values).  InputError naming ``option``,
+    values) and its run-time values per wire (one wire's values; a wire's own values of the run's
+    ``[rig.per_wire]`` stay where no override replaces them).  InputError naming ``option``,
     the key, the value and what is allowed for anything else."""
     wires = tuple(setup.robot.gimbal_frames)
     common: dict[str, float] = {}
@@ -122,7 +123,7 @@ def rig_with(setup: Setup, overrides: Mapping[str, float],
         rig = replace(setup.rig, tension_loop=replace(setup.rig.tension_loop, **common))
     except ValueError as error:
         raise InputError(f"{option}: {error}") from error
-    values = RigValues.of_rig(rig, len(wires), len(setup.arms))
+    values = replace(setup, rig=rig).rig_values
     loops = {name: np.array(getattr(values.loops, name), dtype=float) for name in _LOOP_VALUES}
     for name, wire, value in each:
         if wire is None:
