@@ -1,6 +1,6 @@
 """Run every benchmark, print a table each, write the results as JSON (``make bench``).
 
-``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|retiming|crocoddyl] [--quick]``
+``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|collision|retiming|crocoddyl] [--quick]``
 
 ``--quick``: 2 s simulations, no empty-cache run and no Crocoddyl side by side (a smoke run, not
 for reporting).  ``crocoddyl`` makes its own venv (``runs/crocoddyl-venv``, or ``$CROC_VENV``).
@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks import crocoddyl, planning, retiming, simulation
+from benchmarks import collision, crocoddyl, planning, retiming, simulation
 from benchmarks._common import REPO, machine
 
-BENCHMARKS = ("simulation", "planning", "retiming", "crocoddyl")
+BENCHMARKS = ("simulation", "planning", "collision", "retiming", "crocoddyl")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
             elif name == "planning":
                 result = planning.run(fresh=None if args.quick else planning.TARGET_SCENARIO)
                 text = planning.table(result)
+            elif name == "collision":
+                result = collision.run(1 if args.quick else collision.REPEATS)
+                text = collision.table(result)
             elif name == "crocoddyl":
                 result = crocoddyl.run(Path(os.environ.get("CROC_VENV", str(REPO / "runs" / "crocoddyl-venv"))), 5,
                                        "20,100", REPO / "runs" / "crocoddyl.json")

@@ -29,7 +29,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
+from dynamics.collision import CollisionScene
 from dynamics.errors import SuspensionReachError
+from dynamics.geometry import FAMILIES
 from dynamics.simulate import TorqueSeries, simulate_space
 from planner.limits import Quantity, Stage, limits_for
 from planner.ocp import OCP
@@ -94,7 +96,8 @@ class KnotsChoice:
 
 
 def _fine_values(setup: Setup, plan: Plan) -> tuple[dict[Quantity, np.ndarray], float, float]:
-    """Every planning quantity on the 1 ms grid (values (samples, columns)) and the space
+    """Every planning quantity on the 1 ms grid (values (samples, columns); the collision families'
+    exact distances along the plan with its rig schedule's suspension arms) and the space
     replay's end errors (m, rad).  Raises SuspensionReachError where the rig cannot follow."""
     robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
@@ -112,6 +115,10 @@ def _fine_values(setup: Setup, plan: Plan) -> tuple[dict[Quantity, np.ndarray], 
         Quantity.SUSPENSION_ACCELERATION: schedule.suspension_a, Quantity.SUSPENSION_EFFORT: schedule.suspension_force,
         Quantity.GIMBAL_HEIGHT: schedule.gimbal_xyz[:, :, 2], Quantity.WIRE_INCLINATION: schedule.wire_inclination,
         Quantity.WIRE_TENSION: schedule.wire_tension}
+    if any(entry.quantity.key in FAMILIES for entry in limits_for(Stage.PLAN, setup)):
+        distances = CollisionScene(robot, setup.arms, setup.rig, setup.collision).distances(planned.q,
+                                                                                            schedule.suspension_q)
+        values.update({quantity: distances[quantity.key][0] for quantity in Quantity if quantity.key in FAMILIES})
     goal = goal_of(setup, plan.a_arm.shape[0])
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, space.q[-1])
@@ -135,7 +142,7 @@ def check_on_fine_grid(setup: Setup, plan: Plan, end_tolerance_m: float, end_tol
     except SuspensionReachError as error:
         return GridCheck(knots, False, (), nan, nan, f"rig schedule: {error}", status)
     reports = []
-    for entry in limits_for(Stage.PLAN):
+    for entry in limits_for(Stage.PLAN, setup):
         lower, upper = entry.bounds_of(setup)
         reports.append(worst_of(entry.name, entry.unit, values[entry.quantity], lower, upper, entry.labels(setup)))
     problems = [report.describe() for report in reports if not report.ok]

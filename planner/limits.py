@@ -216,15 +216,28 @@ def _clearance(setup: Setup) -> Bounds:
     return np.array(setup.scenario.limits.clearance_m), np.array(np.inf)
 
 
+COLLISION_PLANNING_MARGIN_M = 0.003
+"""Distance in m the OCP adds to the clearance at its knots: for the smooth distances' excess
+over the exact ones near the clearance (under 0.4 mm at 5-10 cm) and part of the dip of a
+distance between two knots; what is left of the dip the 1 ms check finds and the
+certification tightens (:mod:`planner.certification`)."""
+
+
+def _clearance_planning(setup: Setup, lower: np.ndarray, upper: np.ndarray) -> Bounds:
+    return lower + COLLISION_PLANNING_MARGIN_M, upper
+
+
 def _torque_planning(setup: Setup, lower: np.ndarray, upper: np.ndarray) -> Bounds:
     return TORQUE_ENVELOPE * lower, TORQUE_ENVELOPE * upper
 
 
 def _tension_planning(setup: Setup, lower: np.ndarray, upper: np.ndarray) -> Bounds:
-    """Symmetric about the nominal tensions, less the residual pulley friction that the
-    planner's ripple model (pay-out acceleration × effective mass × overshoot) leaves out."""
+    """Symmetric about the nominal tensions, less each wire's residual pulley friction (its
+    ``[rig.per_wire]`` value where it has one) that the planner's ripple model (pay-out
+    acceleration × effective mass × overshoot) leaves out."""
     nominal = setup.nominal_tensions_N
-    room = np.minimum(upper - nominal, nominal - lower) - setup.rig.tension_loop.residual_friction_N
+    friction = np.asarray(setup.rig_values.loops.residual_friction_N, dtype=float)
+    room = np.minimum(upper - nominal, nominal - lower) - friction
     return nominal - room, nominal + room
 
 
@@ -243,11 +256,11 @@ LIMITS: tuple[Limit, ...] = (
     Limit("wire_inclination", "rad", Quantity.WIRE_INCLINATION, _wires, _inclination),
     Limit("wire_tension", "N", Quantity.WIRE_TENSION, _wires, _tension, _tension_planning),
     Limit("self_collision", "m", Quantity.SELF_COLLISION, _collision_pairs("self_collision"), _clearance,
-          stages=frozenset({Stage.VERIFY})),
+          _clearance_planning),
     Limit("wire_interference", "m", Quantity.WIRE_INTERFERENCE, _collision_pairs("wire_interference"), _clearance,
-          stages=frozenset({Stage.VERIFY})),
+          _clearance_planning),
     Limit("suspension_collision", "m", Quantity.SUSPENSION_COLLISION, _collision_pairs("suspension_collision"),
-          _clearance, stages=frozenset({Stage.VERIFY})),
+          _clearance, _clearance_planning),
     Limit("dd_torque_rig", "N·m", Quantity.RIG_TORQUE, _arm_joints, _symmetric(rig_torque_bound),
           stages=frozenset({Stage.VERIFY}), tightens=Quantity.ARM_TORQUE),
     Limit("ground_fidelity", "rad", Quantity.GROUND_JOINT_ERROR, _arm_joints, _joint_fidelity,

@@ -1,5 +1,5 @@
 """Collision geometry and distances: smooth CasADi distances against coal's, analytic cases,
-the pairs of each family, a user's URDF geometry, and the dual-arm-cross scenario."""
+the pairs of each family, a user's URDF geometry, and the dual-arm-cross goal postures."""
 
 import math
 
@@ -372,16 +372,3 @@ def test_a_missing_mesh_is_named():
     robot = load_urdf(_with_link1_collision('<mesh filename="package://nowhere/link.stl"/>'), floating=True)
     with pytest.raises(ValueError, match="collision geometry could not be loaded: Mesh package://nowhere/link.stl"):
         collision_model(robot, suspension_for(robot, RIG), RIG)
-
-
-def test_a_plan_whose_arms_cross_is_never_reported_feasible(tmp_path):
-    """dual-arm-cross planned without collision rows: the exact distances on the 1 ms grid find
-    the suspension beams crossing and the arms' tips closer than the clearance, and the plan fails."""
-    import json
-
-    from planner.cli import main
-    out = tmp_path / "cross"
-    assert main(["plan", "dual-arm-cross", "--out", str(out), "--no-plots"]) == 1
-    limits = json.loads((out / "report.json").read_text())["limits"]
-    assert limits["suspension_collision"]["worst"] < 0.0 and not limits["suspension_collision"]["ok"]
-    assert not limits["self_collision"]["ok"] and limits["wire_interference"]["ok"]

@@ -62,7 +62,7 @@ def test_a_limit_added_to_the_table_binds_the_plan_and_is_verified_and_reported(
     plan = build_ocp(two_link).solve()
     assert plan.feasible, plan.message
     assert float(np.abs(plan.v_knots).max()) <= 0.8 * peak * (1 + 1e-6)
-    assert {entry.name for entry in plan.limits} == {entry.name for entry in limits_for(Stage.PLAN)}
+    assert {entry.name for entry in plan.limits} == {entry.name for entry in limits_for(Stage.PLAN, two_link)}
     assert "slow_joints" in {entry.name for entry in plan.limits}
     verification = verify(two_link, plan, plan_rig_schedule(two_link, plan))
     checked = {entry.name: entry for entry in verification.limits}

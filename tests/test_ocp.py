@@ -25,9 +25,11 @@ def single_arm():
 def test_assembled_derivatives_equal_central_differences(name, screen_limits):
     """The stage-by-stage Jacobian, the objective gradient and the Lagrangian's gradient
     (one reverse sweep per point) agree with central differences of the NLP itself: the full
-    NLP (every limit imposed) and the screened one."""
+    NLP (every limit imposed, the collision rows too) and the screened one."""
     _, ocp = _ocp(name, screen_limits=screen_limits)
-    functions, p = ocp._derivatives, ocp.parameters
+    if not screen_limits:
+        ocp.transcription.rescreen(frozenset(ocp.transcription._bounds))
+    functions, p = ocp.transcription.derivatives, ocp.parameters
     rng = np.random.default_rng(7)
     x = ocp.x0 + 1e-3 * rng.standard_normal(ocp.x0.size)
     d = rng.standard_normal(x.size)

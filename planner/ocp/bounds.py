@@ -12,7 +12,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.limits import Limit, Quantity
-from planner.ocp.kernels import PointKernels
 from planner.ocp.layout import Layout
 from planner.problem import MAX_DURATION_S, least_duration_s
 from planner.setup import Setup
@@ -34,21 +33,16 @@ def bounds_by_quantity(setup: Setup, limits: Sequence[Limit]) -> Bounds:
     return bounds
 
 
-def kernel_bounds(kernels: PointKernels, bounds: Bounds, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of the kernel rows a row group ``kind`` names (``"torque"``, or the rig's ``"rig point"``
-    or ``"rig interval"`` rows), unbounded where no limit names their quantity."""
-    K = kernels
-    quantities = [Quantity.ARM_TORQUE] if kind == "torque" else [q for q in K.interval + K.knot if q in K.rows
-                                                                  and q is not Quantity.ARM_TORQUE]
-    lows, highs = [], []
-    for quantity in quantities:
-        size = K.rows[quantity].stop - K.rows[quantity].start
-        lower, upper = bounds.get(quantity, (np.full(size, -np.inf), np.full(size, np.inf)))
-        lows.append(lower)
-        highs.append(upper)
-    lower, upper = np.concatenate(lows), np.concatenate(highs)
-    rows = K.n_interval_rig if kind == "rig interval" else lower.size
-    return lower[:rows], upper[:rows]
+def kernel_bounds(rows: dict[Quantity, slice], count: int, bounds: Bounds) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the first ``count`` rows of a kernel whose quantities sit at ``rows`` (the torque
+    kernel's, or a :class:`~planner.ocp.row_kernels.RowKernel`'s), unbounded where no limit names
+    a quantity."""
+    size = max((part.stop for part in rows.values()), default=0)
+    lower, upper = np.full(size, -np.inf), np.full(size, np.inf)
+    for quantity, part in rows.items():
+        if quantity in bounds:
+            lower[part], upper[part] = bounds[quantity]
+    return lower[:count], upper[:count]
 
 
 def variable_bounds(layout: Layout, arm_q: np.ndarray, bounds: Bounds, screen: frozenset[Quantity],

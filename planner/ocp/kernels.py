@@ -3,7 +3,7 @@
 A *point* is ``z = (q, v_arm, a_arm)``: a configuration (Pinocchio layout), the arm
 joint rates (rad/s) and the arm accelerations (rad/s²) held over an interval.
 At a point the OCP needs every limited quantity of the limits table
-(:mod:`planner.limits`) that is not a decision variable itself, from two kernels:
+(:mod:`planner.limits`) that is not a decision variable itself, from three kernels:
 
 - ``torque``: the DD torques (0 g inverse dynamics; for a free-floating base with zero
   momentum and the base acceleration from the base rows), which the effort cost needs
@@ -13,7 +13,11 @@ At a point the OCP needs every limited quantity of the limits table
   inclination the servos' one-period lag gives, the tension the tension loop
   predicts), which the OCP evaluates only while some rig limit can bind
   (:mod:`planner.ocp.screen`).  The rig's scalars (:func:`rig_parameters`) are an
-  input, so another suspension height, period or tension compiles nothing.
+  input, so another suspension height, period or tension compiles nothing;
+- ``collision``: the smooth distances of the collision families' pairs (knot rows;
+  :mod:`planner.ocp.row_kernels`, whose derivatives are compiled only when first needed).
+
+The rig and collision kernels are :class:`~planner.ocp.row_kernels.RowKernel` s.
 
 The explicit *step* integrates one interval of constant arm acceleration: arm joints
 exactly, the base pose with the trapezoid rule on SE(3) of the zero-momentum base
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -37,9 +42,19 @@ from dynamics.rig_symbolic import rig_kinematics, zero_momentum_dynamics
 from dynamics.symbolic import SymbolicModel
 from planner.compiled import compiled, load, read_recipe, recipe_key, reverse_sweep, write_recipe
 from planner.limits import Limit, Quantity
+from planner.ocp.row_kernels import (
+    COLLISION_QUANTITIES,
+    RowKernel,
+    collision_function,
+    collision_recipe_parts,
+    lazy_collision_derivatives,
+)
 from planner.setup import Setup
 
 __all__ = ["DECISION_QUANTITIES", "PointKernels", "point_kernels", "rig_parameters"]
+
+RowLayout = list[list[Any]]
+"""A row kernel's layout as its recipe stores it (JSON): ``[[quantity value, [start, stop]], ...]``."""
 
 DECISION_QUANTITIES = (Quantity.ARM_POSITION, Quantity.ARM_SPEED)
 """Quantities that are decision variables of the OCP: their limits are variable bounds."""
@@ -66,9 +81,10 @@ class PointKernels:
     """The per-point functions (of ``z`` (nq + 2n,), ``r`` = :func:`rig_parameters`):
 
     - ``torque(z)``: the DD torques (n,), with its Jacobian; ``torque_vjp(z, μ)`` its reverse sweep.
-    - ``rig(z, r)``: the rig quantities' rows, interval quantities then knot quantities
-      (``rows`` names their slices; the knot rows do not depend on ``a``), with its Jacobian;
-      ``rig_vjp(z, r, μ) = (∂rig/∂z)ᵀ μ``.  None where the limits name no rig quantity.
+    - ``row_kernels``: the :class:`~planner.ocp.row_kernels.RowKernel` s of the rig quantities
+      (``"rig"``: interval quantities then knot quantities) and of the collision families
+      (``"collision"``), each where the limits name one of its quantities; ``torque_rows`` the
+      torque kernel's slice.
     - ``step(z, h)``: configuration and arm rates after ``h`` s, with its Jacobian;
       ``step_vjp(z, h, μ)`` its reverse sweep.
     - ``velocity(q, v_arm)``: the full velocity (base velocity from zero momentum).
@@ -97,14 +113,24 @@ class PointKernels:
             functions, meta, libraries = self._generate(setup)
             if recipe and self.compiled:
                 write_recipe("ocp_kernels", recipe, libraries, meta)
-        self.rows: dict[Quantity, slice] = {Quantity.ARM_TORQUE: slice(0, n)}
-        self.rows.update({Quantity(tuple(value)): slice(*bounds) for value, bounds in meta["rows"]})
-        self.n_interval_rig = int(meta["n_interval_rig"])
+        self.torque_rows = {Quantity.ARM_TORQUE: slice(0, n)}
+        self.row_kernels = tuple(self._row_kernel(setup, functions, kind, rows, n_interval, recipe)
+                                 for kind, rows, n_interval in meta["kernels"])
         self.torque, self.torque_vjp = functions["ocp_torque"], functions["ocp_torque_vjp"]
-        self.rig: ca.Function | None = functions.get("ocp_rig")
-        self.rig_vjp: ca.Function | None = functions.get("ocp_rig_vjp")
         self.step, self.step_vjp = functions["ocp_step"], functions["ocp_step_vjp"]
         self.velocity, self.gauss_newton = functions["ocp_velocity"], functions["ocp_gauss_newton"]
+
+    def _row_kernel(self, setup: Setup, functions: dict[str, ca.Function], kind: str, rows: RowLayout,
+                    n_interval: int, recipe: str) -> RowKernel:
+        """The :class:`RowKernel` ``kind`` of the loaded or generated ``functions``."""
+        slices = {Quantity(tuple(value)): slice(int(bounds[0]), int(bounds[1])) for value, bounds in rows}
+        if kind == "rig":
+            def derive() -> tuple[ca.Function, ca.Function]:
+                return functions["ocp_rig"], functions["ocp_rig_vjp"]
+            return RowKernel(kind, functions["ocp_rig"], slices, n_interval, derive)
+        derive_collision = lazy_collision_derivatives(setup, lambda: self.sym, list(slices), self.parameters.size,
+                                                      recipe, self.compiled)
+        return RowKernel(kind, functions["ocp_collision"], slices, n_interval, derive_collision)
 
     @property
     def sym(self) -> SymbolicModel:
@@ -123,12 +149,14 @@ class PointKernels:
         r = ca.SX.sym("r", self.parameters.size)
         period, height, ripple, nominal = r[0], r[1], r[2], r[3:]
         motion = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
-        rig_quantities = [quantity for quantity in self.interval + self.knot if quantity is not Quantity.ARM_TORQUE]
+        rig_quantities = [quantity for quantity in self.interval + self.knot
+                          if quantity is not Quantity.ARM_TORQUE and quantity not in COLLISION_QUANTITIES]
+        collision_quantities = [quantity for quantity in self.knot if quantity in COLLISION_QUANTITIES]
         functions: dict[str, ca.Function] = {}
         libraries: dict[str, Path] = {}
         build = self._compiler(functions, libraries)
         build(ca.Function("ocp_torque", [z], [motion.tau]), True, True)
-        rows, offset, n_interval = [], 0, 0
+        kernels: list[tuple[str, RowLayout, int]] = []
         if rig_quantities:
             rig_motion = rig_kinematics(sym, robot, setup.arms, q, v_arm, a_arm, motion.qdot)
             g, g_dot = rig_motion.g, rig_motion.g_dot
@@ -142,12 +170,14 @@ class PointKernels:
             missing = [quantity.key for quantity in rig_quantities if quantity not in expressions]
             if missing:
                 raise ValueError(f"the OCP's point kernels cannot evaluate the quantities {missing}")
-            for quantity in rig_quantities:
-                size = int(expressions[quantity].numel())
-                rows.append((list(quantity.value), [offset, offset + size]))
-                offset += size
-                n_interval = offset if quantity.order == 2 else n_interval
             build(ca.Function("ocp_rig", [z, r], [ca.vertcat(*[expressions[q] for q in rig_quantities])]), True, True)
+            kernels.append(("rig", *_layout([(quantity, int(expressions[quantity].numel()))
+                                             for quantity in rig_quantities])))
+        if collision_quantities:
+            fun = collision_function(setup, sym, collision_quantities, self.parameters.size, "ocp_collision")
+            build(fun, False, False)
+            sizes = [(quantity, len(setup.collision.labels(quantity.key))) for quantity in collision_quantities]
+            kernels.append(("collision", *_layout(sizes)))
         h = ca.SX.sym("h")
         arm_q = robot.arm_q_indices.tolist()
         q_next = ca.SX(q)
@@ -160,7 +190,7 @@ class PointKernels:
         build(ca.Function("ocp_step", [z, h], [ca.vertcat(q_next, v_next)]), True, True)
         build(ca.Function("ocp_velocity", [q, v_arm], [motion.v]), False, False)
         build(_gauss_newton_stage(nq, n), False, False)
-        return functions, {"rows": rows, "n_interval_rig": n_interval}, libraries
+        return functions, {"kernels": kernels}, libraries
 
     def _compiler(self, functions: dict[str, ca.Function], libraries: dict[str, Path]
                   ) -> Callable[[ca.Function, bool, bool], None]:
@@ -182,11 +212,6 @@ class PointKernels:
         return build
 
 
-    @property
-    def n_rig(self) -> int:
-        """Rows of the rig kernel (0 without one)."""
-        return 0 if self.rig is None else int(self.rig.size1_out(0))
-
     @staticmethod
     def mapped_jacobians(fun: ca.Function, count: int, *args: ca.MX | ca.DM) -> list[ca.MX]:
         """Dense Jacobians of ``fun``'s first output w.r.t. its first input at ``count`` points
@@ -194,6 +219,18 @@ class PointKernels:
         evaluated = fun.jacobian().map(count)(*args, ca.MX(fun.size1_out(0), count))
         block = evaluated[0] if isinstance(evaluated, (list, tuple)) else evaluated
         return ca.horzsplit(ca.densify(block), fun.size1_in(0))
+
+
+def _layout(sizes: list[tuple[Quantity, int]]) -> tuple[RowLayout, int]:
+    """A row kernel's layout of its quantities' ``sizes`` in order: ``[[value, [start, stop]], ...]``
+    and the rows of its interval quantities (order 2), which come first."""
+    rows: RowLayout = []
+    offset = n_interval = 0
+    for quantity, size in sizes:
+        rows.append([list(quantity.value), [offset, offset + size]])
+        offset += size
+        n_interval = offset if quantity.order == 2 else n_interval
+    return rows, n_interval
 
 
 def _gauss_newton_stage(nq: int, n: int) -> ca.Function:
@@ -222,20 +259,23 @@ def _gram(matrix: ca.SX) -> ca.SX:
     return gram
 
 
-RECIPE_MODULES = ("planner.ocp.kernels", "planner.compiled", "dynamics.rig_symbolic", "dynamics.symbolic",
-                  "dynamics.suspension")
+RECIPE_MODULES = ("planner.ocp.kernels", "planner.ocp.row_kernels", "planner.compiled", "dynamics.rig_symbolic",
+                  "dynamics.symbolic", "dynamics.suspension", "dynamics.collision", "dynamics.smooth_distance")
 """The modules the kernels' graphs are built by (their source enters the recipe's key)."""
 
 
 def _recipe(setup: Setup, quantities: Sequence[Quantity]) -> str:
     """The kernels' recipe key: the robot in 0 g, its arm and gimbal layout, the suspension arms,
-    the point's quantities, the rig parameters' count and the building modules' source."""
+    the point's quantities, the rig parameters' count, the collision model (where the quantities
+    name a collision family) and the building modules' source."""
     robot = setup.robot
     arms = [(repr(arm.params), repr(arm.mount), arm.height_m, arm.name, arm.gravity_m_s2, arm.frame_names,
              arm.model.saveToString()) for arm in setup.arms]
     parts = [robot.with_gravity(0.0).saveToString(), robot.arm_q_indices.tolist(), robot.arm_v_indices.tolist(),
              robot.arm_joint_names, robot.gimbal_frames, robot.floating, arms, [q.value for q in quantities],
              rig_parameters(setup).size]
+    if any(quantity in COLLISION_QUANTITIES for quantity in quantities):
+        parts += collision_recipe_parts(setup)
     return recipe_key(parts, RECIPE_MODULES)
 
 

@@ -181,17 +181,21 @@ class OCP:
             result, stats, name, attempts, count = self._solve_nlp(x_start, warm, multipliers)
             iterations += count
             notes.append("; ".join(attempts))
-            if result is None or not t.screened:
+            if result is None or t.complete:
                 break
             solved = np.asarray(result["x"]).ravel()
             missed = t.violations(solved)
             if not missed:
                 break
             # from the screened optimum, with the cold barrier: the plan then equals the full NLP's
-            # (dual-arm-reach, speeds at 9 %: 1e-5 rad; the warm barrier stopped 8e-4 rad away)
+            # (dual-arm-reach, speeds at 9 %: 1e-5 rad; the warm barrier stopped 8e-4 rad away);
+            # a path limit missed (order 0: ranges, heights, collisions) from where this solve
+            # started if that met it, so that the solver starts inside its non-convex rows
             notes.append("limits brought in: " + ", ".join(sorted(q.key for q in missed)))
             t.rescreen(t.screen | missed)
-            x_start, warm, multipliers = solved, False, None
+            path_missed = any(quantity.order == 0 for quantity in missed)
+            x_start = x_start if path_missed and not t.path_violations(x_start) else solved
+            warm, multipliers = False, None
         return_status = "; ".join(notes)
         solver_stats = SolverStats(name, iterations, time.perf_counter() - started, self.build_time_s,
                                    return_status)
@@ -218,8 +222,9 @@ class OCP:
     def _solve_nlp(self, x_start: np.ndarray, warm: bool, multipliers: tuple[np.ndarray, np.ndarray] | None
                    ) -> tuple[dict[str, Any] | None, dict[str, Any], str, list[str], int]:
         """One solve of the built NLP: fatrop where built, IPOPT (from the guess) where fatrop
-        does not converge.  The result, the last solver's stats, the solver's name, what each
-        attempt returned and the iterations of all."""
+        does not converge, IPOPT alone where ``x_start`` misses a path limit the NLP imposes
+        (fatrop's restoration phase was seen not to return from there).  The result, the last
+        solver's stats, the solver's name, what each attempt returned and the iterations of all."""
         t = self.transcription
         args: dict[str, Any] = dict(x0=x_start, lbx=t.lbx, ubx=t.ubx, lbg=t.lbg, ubg=t.ubg, p=self.parameters)
         attempts: list[str] = []
@@ -227,7 +232,12 @@ class OCP:
         result: dict[str, Any] | None = None
         solver_name = "ipopt"
         stats: dict[str, Any] = {}
-        if self.fatrop is not None:
+        outside = t.path_violations(x_start)
+        if outside:
+            attempts.append("ipopt, not fatrop: the start misses " + ", ".join(sorted(q.key for q in outside)))
+        tried_fatrop = self.fatrop is not None and not outside
+        if tried_fatrop:
+            assert self.fatrop is not None
             result, stats = self._run(self.fatrop_warm if warm and self.fatrop_warm is not None else self.fatrop,
                                       args)
             iterations += int(stats.get("iter_count", 0))
@@ -238,16 +248,16 @@ class OCP:
             result = result if converged else None
         if result is None:
             solver, ipopt_args = self.ipopt(), dict(args)
-            warm_solver = self.ipopt_warm() if warm and multipliers is not None and not attempts else None
+            warm_solver = self.ipopt_warm() if warm and multipliers is not None and not tried_fatrop else None
             if warm_solver is not None and multipliers is not None and multipliers[1].size == self.n_constraints:
                 ipopt_args["lam_x0"], ipopt_args["lam_g0"] = multipliers[0], multipliers[1][t.rows_in_full]
                 solver = warm_solver
-            elif attempts:
+            elif tried_fatrop:
                 ipopt_args["x0"] = self.x0
             result, stats = self._run(solver, ipopt_args)
             iterations += int(stats.get("iter_count", 0))
             attempts.append(f"ipopt: {stats.get('return_status', 'exception')}")
-            solver_name = "ipopt" if len(attempts) == 1 else "fatrop, then ipopt"
+            solver_name = "fatrop, then ipopt" if tried_fatrop else "ipopt"
         return result, stats, solver_name, attempts, iterations
 
     @staticmethod

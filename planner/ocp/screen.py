@@ -8,7 +8,8 @@ fixed-duration OCP first imposes only the limits its initial guess comes near
 quantities whose limits the plan misses (:func:`violated`) and re-solves warm
 (:meth:`planner.ocp.OCP.solve`), until none is missed.  A plan so found meets every
 limit at the knots, as one of the full NLP does: where the limits left out do not bind,
-the screened NLP's optimum is the full one's (their multipliers are zero).
+the screened NLP's optimum is the full one's (their multipliers are zero).  The collision
+families are screened so in every solve (:data:`ALWAYS_SCREENED`), minimum time included.
 
 Measured on ``dual-arm-reach`` (20 knots, 2-core Xeon, load 1.3, alternating in one process):
 the screened NLP (921 of 2705 rows, equality rows only) takes 7 fatrop iterations, 50 ms cold,
@@ -20,10 +21,18 @@ from __future__ import annotations
 import numpy as np
 
 from planner.limits import Quantity
+from planner.ocp.row_kernels import COLLISION_QUANTITIES
 
-__all__ = ["SCREEN_MARGIN", "initial_screen", "violated"]
+__all__ = ["ALWAYS_SCREENED", "SCREEN_MARGIN", "initial_screen", "violated"]
 
 Bounds = dict[Quantity, tuple[np.ndarray, np.ndarray]]
+
+ALWAYS_SCREENED = frozenset(COLLISION_QUANTITIES)
+"""Quantities screened whatever the settings (``screen_limits`` off, minimum time): their rows join
+the NLP where the guess comes near their limits or a solve misses them.  The collision families'
+distance rows, inactive far from a contact, made fatrop oscillate (dual-arm-reach, every limit
+imposed: 132 iterations against 13 without them) and IPOPT slower (minimum time: 38 iterations,
+2.7 s against 30, 1.7 s)."""
 
 SCREEN_MARGIN = 0.25
 """A limit is imposed from the start where the initial guess comes within this fraction of

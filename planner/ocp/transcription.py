@@ -14,7 +14,8 @@ smoothness and base attitude (and T for minimum time).
 :class:`ConstantAccelerationCollocation` owns the NLP it builds: variables, parameters
 (targets and start, so a moved target needs no rebuild), constraints and their bounds,
 the named constraints, the initial guess and the derivatives (:mod:`planner.ocp.derivatives`).
-The *full* NLP imposes every limit; the one it builds imposes those of its ``screen``
+The *full* NLP imposes every limit (the collision families' only where a plan comes near them,
+:data:`planner.ocp.screen.ALWAYS_SCREENED`); the one it builds imposes those of its ``screen``
 (:mod:`planner.ocp.screen`), and :meth:`rescreen` rebuilds it for another (no compiler:
 the NLP is a CasADi graph over the compiled kernels).
 """
@@ -22,7 +23,6 @@ the NLP is a CasADi graph over the compiled kernels).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import casadi as ca
@@ -31,16 +31,15 @@ import numpy as np
 from planner.limits import Quantity, Stage, limits_for, torque_bound
 from planner.ocp.bounds import bounds_by_quantity, kernel_bounds, variable_bounds
 from planner.ocp.derivatives import gauss_newton
+from planner.ocp.guess import clear_goal, minimum_jerk
 from planner.ocp.kernels import point_kernels
 from planner.ocp.layout import Layout, NamedConstraint, StageRows, Transposed
-from planner.ocp.screen import initial_screen, violated
+from planner.ocp.point_rows import add_kernel_rows, kernel_block, sparse_ones
+from planner.ocp.row_kernels import RowKernel
+from planner.ocp.screen import ALWAYS_SCREENED, initial_screen, violated
 from planner.ocp.settings import MIN_TIME_REGULARIZATION, Goal, OCPSettings
 from planner.plan import LimitReport, worst_of
 from planner.setup import Setup
-
-
-def _sparse(rows: int, cols: int, row_index: Sequence[int], col_index: Sequence[int]) -> ca.DM:
-    return ca.DM(ca.Sparsity.triplet(rows, cols, list(row_index), list(col_index)), 1.0)
 
 
 class Trajectory(NamedTuple):
@@ -70,7 +69,7 @@ class ConstantAccelerationCollocation:
         self.setup, self.settings, self.goal = setup, settings, goal
         self.robot = setup.robot
         self.start_q = np.asarray(setup.targets.start_q, dtype=float)
-        self.limits = limits_for(Stage.PLAN)
+        self.limits = limits_for(Stage.PLAN, setup)
         self.kernels = point_kernels(setup, self.limits, settings.compile_kernels)
         self.layout = Layout(self.robot.model.nq, len(self.robot.arm_joint_names), settings.knots,
                              settings.minimum_time)
@@ -82,10 +81,12 @@ class ConstantAccelerationCollocation:
         self.constraints = self._named_constraints(report_x)
         self._last_values: tuple[bytes, list[np.ndarray]] | None = None
         self.report_fn = ca.Function("report", [report_x], [c.expr for c in self.constraints])
-        self.x0 = self.initial_guess(guess_goal_q)
-        every = frozenset(self._bounds)
+        self.x0 = minimum_jerk(self.layout, self.start_q, clear_goal(setup, self.kernels, goal, guess_goal_q,
+                                                                     self._bounds),
+                               self.robot.arm_q_indices, settings.duration_s or 4.0)
+        near = initial_screen(self._values(self.x0), self._bounds)
         self.screened = settings.screen_limits and not settings.minimum_time
-        self.screen = initial_screen(self._values(self.x0), self._bounds) if self.screened else every
+        self.screen = near if self.screened else frozenset(self._bounds) - (ALWAYS_SCREENED - near)
         self.revision = 0
         self._build()
         self.build_time_s = time.perf_counter() - started
@@ -114,9 +115,21 @@ class ConstantAccelerationCollocation:
         self.revision += 1
         self._build()
 
+    @property
+    def complete(self) -> bool:
+        """Whether the built NLP imposes every limit (nothing left for the screen's check)."""
+        return self.screen >= frozenset(self._bounds)
+
     def violations(self, x: np.ndarray) -> frozenset[Quantity]:
         """The quantities the screen leaves out whose limits ``x`` misses at the knots."""
         return violated(self._values(x), self._bounds) - self.screen
+
+    def path_violations(self, x: np.ndarray) -> frozenset[Quantity]:
+        """The path quantities (order 0) of kernel rows the screen holds whose limits ``x``
+        misses at the knots: where a solve must start outside non-convex rows."""
+        held = {quantity for kernel in self.kernels.row_kernels for quantity in kernel.rows
+                if quantity.order == 0 and quantity in self.screen}
+        return violated(self._values(x), self._bounds) & held
 
     def _values(self, x: np.ndarray) -> dict[Quantity, np.ndarray]:
         """Every limited quantity at ``x``, (samples, columns)."""
@@ -134,9 +147,11 @@ class ConstantAccelerationCollocation:
 
     def _assemble_bounds(self) -> None:
         """lbg/ubg of the full NLP and of the built one (its rows ``rows_in_full``), lbx/ubx."""
-        by_kind = {kind: kernel_bounds(self.kernels, self._bounds, kind) for kind in ("torque", "rig point",
-                                                                                       "rig interval")
-                   if kind == "torque" or self.kernels.rig is not None}
+        K = self.kernels
+        by_kind = {"torque": kernel_bounds(K.torque_rows, self.layout.n, self._bounds)}
+        for kernel in K.row_kernels:
+            by_kind[f"{kernel.kind} point"] = kernel_bounds(kernel.rows, kernel.size, self._bounds)
+            by_kind[f"{kernel.kind} interval"] = kernel_bounds(kernel.rows, kernel.n_interval, self._bounds)
         lows, highs, present, offset = [], [], [], 0
         for rows in self._stages:
             for group in rows.groups:
@@ -179,40 +194,36 @@ class ConstantAccelerationCollocation:
         targets, start_q, waypoint_values = P[:n_targets], P[n_targets:n_targets + nq], P[n_targets + nq:]
 
         exact = not L.free_time
-        rig_rows = self._rig_present()
         r = ca.repmat(ca.DM(K.parameters), 1, N)
         tau = {"start": K.torque.map(N)(starts), "end": K.torque.map(N)(ends)}
-        rig = {end: K.rig.map(N)(z, r) for end, z in (("start", starts), ("end", ends))} \
-            if rig_rows.size and K.rig is not None else {}
         torque_in = Quantity.ARM_TORQUE in self.screen
         jac_tau = {end: K.mapped_jacobians(K.torque, N, z) for end, z in (("start", starts), ("end", ends))} \
             if exact and torque_in else {}
-        jac_rig = {end: K.mapped_jacobians(K.rig, N, z, r) for end, z in (("start", starts), ("end", ends))} \
-            if exact and rig and K.rig is not None else {}
+        blocks = [kernel_block(kernel, self._present(kernel), {"start": starts, "end": ends}, r, N, exact)
+                  for kernel in K.row_kernels]
         steps = K.step.map(N)(starts, ca.repmat(h, 1, N))
         step_jac = K.mapped_jacobians(K.step, N, starts, ca.repmat(h, 1, N)) if exact else None
         step_columns = ca.horzsplit(ca.repmat(h, 1, N), 1)
         dynamics = ca.horzcat(W[:nx, 1:], last) - ca.vertcat(steps, A)
 
         # selections: point inputs → stage variables
-        select_start = _sparse(nq + 2 * n, nw, range(nq + 2 * n), list(range(nq + n)) + list(range(nx, nw)))
-        select_end = _sparse(nq + 2 * n, nw, range(nx), range(nx))
-        select_a = _sparse(n, nw, range(n), range(nx, nw))
-        arm_rows = _sparse(len(arm_q), nw, range(len(arm_q)), arm_q.tolist())
+        select_start = sparse_ones(nq + 2 * n, nw, range(nq + 2 * n), list(range(nq + n)) + list(range(nx, nw)))
+        select_end = sparse_ones(nq + 2 * n, nw, range(nx), range(nx))
+        select_a = sparse_ones(n, nw, range(n), range(nx, nw))
+        arm_rows = sparse_ones(len(arm_q), nw, range(len(arm_q)), arm_q.tolist())
         c_effort = np.sqrt(s.weight_effort / 2) / self.torque_bound
         effort_weight = h * c_effort**2       # objective Σ effort_weight·τ² at every interval end
 
         # columns split once: slicing a column out of a (rows, N) MX costs O(N), so per stage O(N²)
         columns = {"start": ca.horzsplit(starts, 1), "end": ca.horzsplit(ends, 1)}
         tau_columns = {end: ca.horzsplit(value, 1) for end, value in tau.items()}
-        rig_columns = {end: ca.horzsplit(value, 1) for end, value in rig.items()}
 
-        def add_point(rows: StageRows, end: str, k: int, selection: ca.DM, kind: str) -> None:
+        def add_point(rows: StageRows, end: str, k: int, selection: ca.DM, at: str) -> None:
             point = columns[end][k]
             self._add_torque(rows, tau_columns[end][k], jac_tau[end][k] if jac_tau else None, selection, point,
                              effort_weight, torque_in)
-            self._add_rig(rows, rig_columns[end][k] if rig else None, jac_rig[end][k] if jac_rig else None,
-                          selection, point, kind, rig_rows)
+            for block in blocks:
+                add_kernel_rows(rows, block, end, k, selection, point, at, K.parameters)
 
         stages = [StageRows() for _ in range(N + 1)]
         dynamics_columns = ca.horzsplit(dynamics, 1)
@@ -223,13 +234,13 @@ class ConstantAccelerationCollocation:
                      self._step_transposed(columns["start"][k], step_columns[k], select_start, select_a))
             if k == 0:
                 rows.add(ca.vertcat(Q[:, 0] - start_q, V[:, 0], Prev[:, 0]), 0.0, 0.0,
-                         _sparse(nx, nw, range(nx), range(nx)))
-            add_point(rows, "start", k, select_start, "rig point")
+                         sparse_ones(nx, nw, range(nx), range(nx)))
+            add_point(rows, "start", k, select_start, "point")
             if k >= 1:
-                add_point(rows, "end", k - 1, select_end, "rig interval")
+                add_point(rows, "end", k - 1, select_end, "interval")
         final = stages[N]
-        add_point(final, "end", N - 1, ca.DM.eye(nx), "rig point")
-        final.add(V[:, N], 0.0, 0.0, _sparse(n, nx, range(n), range(nq, nq + n)))
+        add_point(final, "end", N - 1, ca.DM.eye(nx), "point")
+        final.add(V[:, N], 0.0, 0.0, sparse_ones(n, nx, range(n), range(nq, nq + n)))
         offset = 0
         for knot, values in goal.waypoints:
             selection = arm_rows if knot < N else arm_rows[:, :nx]
@@ -237,7 +248,7 @@ class ConstantAccelerationCollocation:
                              selection)
             offset += values.size
         for i, index in enumerate(goal.joints):
-            final.add(Q[int(arm_q[index]), N] - targets[i], 0.0, 0.0, _sparse(1, nx, [0], [int(arm_q[index])]))
+            final.add(Q[int(arm_q[index]), N] - targets[i], 0.0, 0.0, sparse_ones(1, nx, [0], [int(arm_q[index])]))
         self.reach_curvature = self._add_reach(final, Q[:, N], targets[len(goal.joints):])
 
         g = ca.vertcat(*[value for rows in stages for value in rows.values])
@@ -266,11 +277,9 @@ class ConstantAccelerationCollocation:
             return -(ca.mtimes(select_start.T, step_vjp(point, h, lam[:rows])) + ca.mtimes(select_a.T, lam[rows:]))
         return transposed
 
-    def _rig_present(self) -> np.ndarray:
-        """The rig kernel's rows (indices) whose quantities the screen holds."""
-        K = self.kernels
-        rows = [np.arange(K.rows[q].start, K.rows[q].stop) for q in K.interval + K.knot
-                if q is not Quantity.ARM_TORQUE and q in self.screen]
+    def _present(self, kernel: RowKernel) -> np.ndarray:
+        """The rows (indices) of ``kernel`` whose quantities the screen holds."""
+        rows = [np.arange(part.start, part.stop) for quantity, part in kernel.rows.items() if quantity in self.screen]
         return np.concatenate(rows) if rows else np.zeros(0, dtype=int)
 
     def _add_torque(self, rows: StageRows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
@@ -286,25 +295,6 @@ class ConstantAccelerationCollocation:
         rows.add(value if present else ca.MX(0, 1), -np.inf, np.inf,
                  None if jacobian is None or not present else ca.mtimes(jacobian, selection), transposed, "torque",
                  full=n, present=np.arange(n) if present else np.zeros(0, dtype=int))
-
-    def _add_rig(self, rows: StageRows, value: ca.MX | None, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
-                 kind: str, present: np.ndarray) -> None:
-        """The rig rows at ``point`` (all rows, ``kind`` "rig point", or the interval rows, "rig
-        interval") whose quantities the screen holds."""
-        K = self.kernels
-        if K.rig is None or K.rig_vjp is None:
-            return
-        full = K.n_interval_rig if kind == "rig interval" else K.n_rig
-        present = present[present < full]
-        rig, rig_vjp, parameters = K.rig, K.rig_vjp, ca.DM(K.parameters)
-        embed = _sparse(rig.size1_out(0), present.size, present.tolist(), range(present.size))
-
-        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
-            return ca.mtimes(selection.T, rig_vjp(point, parameters, ca.mtimes(embed, lam)))
-        chosen = present.tolist()
-        rows.add(value[chosen] if value is not None and present.size else ca.MX(0, 1), -np.inf, np.inf,
-                 None if jacobian is None or not present.size else ca.mtimes(jacobian[chosen, :], selection),
-                 transposed, kind, full=full, present=present)
 
     def _add_reach(self, final: StageRows, q_last: ca.MX, targets: ca.MX) -> tuple[ca.Function, int] | None:
         """End-effector position rows at the last knot; their exact curvature (for the Hessian)."""
@@ -329,36 +319,22 @@ class ConstantAccelerationCollocation:
         traj = self._trajectory(X)
         tau = [K.torque.map(N)(z) for z in (traj.starts, traj.ends)]
         r = ca.repmat(ca.DM(K.parameters), 1, N)
-        rig = [K.rig.map(N)(z, r) for z in (traj.starts, traj.ends)] if K.rig is not None else []
+        evaluated = {Quantity.ARM_TORQUE: (K.torque_rows[Quantity.ARM_TORQUE], tau)}
+        for kernel in K.row_kernels:
+            values = [kernel.value.map(N)(z, r) for z in (traj.starts, traj.ends)]
+            evaluated.update({quantity: (part, values) for quantity, part in kernel.rows.items()})
         decision = {Quantity.ARM_POSITION: traj.Q[self.robot.arm_q_indices.tolist(), :], Quantity.ARM_SPEED: traj.V}
         named = []
         for entry in self.limits:
             if entry.quantity in decision:
                 expr = decision[entry.quantity]
             else:
-                start, end = tau if entry.quantity is Quantity.ARM_TORQUE else rig
-                rows = K.rows[entry.quantity]
+                rows, (start, end) = evaluated[entry.quantity]
                 expr = ca.horzcat(start[rows, :], end[rows, :] if entry.quantity.order == 2 else end[rows, -1])
             lower, upper = entry.planning_bounds(setup)
             named.append(NamedConstraint(entry.name, entry.unit, expr, lower, upper, entry.labels(setup),
                                          entry.quantity))
         return named
-
-    def initial_guess(self, goal_q: np.ndarray) -> np.ndarray:
-        """Minimum-jerk arm motion from the start to ``goal_q`` (nq,), base held."""
-        L = self.layout
-        N = L.knots
-        duration = self.settings.duration_s or 4.0
-        tau = np.linspace(0.0, 1.0, N + 1)
-        shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-        rate = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
-        arm_q = self.robot.arm_q_indices
-        delta = goal_q[arm_q] - self.start_q[arm_q]
-        Q = np.tile(self.start_q, (N + 1, 1))
-        Q[:, arm_q] += shape[:, None] * delta[None, :]
-        V = rate[:, None] * delta[None, :]
-        A = np.diff(V, axis=0) / (duration / N)
-        return L.pack(Q, V, A, duration)
 
     # --- reading a solution -----------------------------------------------------
 

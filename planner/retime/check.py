@@ -1,6 +1,6 @@
 """The path's own limits, whatever its timing: the table's order-0 limits at ``Stage.RETIME``
-(joint ranges, suspension ranges, gimbal clearance) and the suspension arms' reach, checked
-along the path before it is timed.  A path that breaks one is bad input."""
+(joint ranges, suspension ranges, gimbal clearance, the collision families' clearance) and the
+suspension arms' reach, checked along the path before it is timed.  A path that breaks one is bad input."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def check_path(model: PathModel, samples: int = 2001) -> None:
             return f"on the way to waypoints[{segment - 1}] (path at {s[k]:.4g} rad of {path.length:.4g})"
         return f"at {s[k]:.4g} rad of the path's {path.length:.4g} rad"
 
-    for entry in limits_for(Stage.RETIME):
+    for entry in limits_for(Stage.RETIME, setup):
         if entry.quantity.order != 0:
             continue
         try:

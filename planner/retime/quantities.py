@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dynamics.collision import CollisionScene
 from dynamics.tension_response import predicted_tension
 from planner.limits import Quantity
 from planner.retime.model import PathCoefficients, Rows
@@ -169,10 +170,26 @@ def _suspension_joints(setup: Setup, q: np.ndarray, rest: dict[str, np.ndarray])
     return np.hstack([arm.inverse_kinematics_series(g[:, 2 * i:2 * i + 2]) for i, arm in enumerate(setup.arms)])
 
 
+def _distances(family: str) -> Callable[[Setup, np.ndarray, dict[str, np.ndarray]], np.ndarray]:
+    """The exact distances (m, (K, pairs)) of a collision ``family`` along the path, the wires
+    from the suspension points the suspension IK places; every family is computed at the first
+    call and kept in ``rest`` (under ``"distance:<family>"``) for the others."""
+    def values(setup: Setup, q: np.ndarray, rest: dict[str, np.ndarray]) -> np.ndarray:
+        key = f"distance:{family}"
+        if key not in rest:
+            scene = CollisionScene(setup.robot, setup.arms, setup.rig, setup.collision)
+            for name, (distances, _) in scene.distances(q, _suspension_joints(setup, q, rest)).items():
+                rest[f"distance:{name}"] = distances
+        return rest[key]
+    return values
+
+
 ALONG_PATH: dict[Quantity, PathQuantity] = {
     Quantity.ARM_POSITION: PathQuantity(lambda setup, q, rest: q[:, setup.robot.arm_q_indices]),
     Quantity.SUSPENSION_POSITION: PathQuantity(_suspension_joints),
     Quantity.GIMBAL_HEIGHT: PathQuantity(lambda setup, q, rest: rest["g"][:, :, 2]),
+    **{quantity: PathQuantity(_distances(quantity.key)) for quantity in (
+        Quantity.SELF_COLLISION, Quantity.WIRE_INTERFERENCE, Quantity.SUSPENSION_COLLISION)},
 }
 """The order-0 quantities."""
 
