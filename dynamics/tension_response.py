@@ -6,15 +6,14 @@ tension-loop equation) with the simulator's RK4 step
 interpolated linearly between the samples.  The loop is linear in its states ``s = (y, w)`` and
 the pay-out enters only as a forcing, so every step is the same affine map ``s' = M s + c_k``:
 ``M`` the step from the unit states without pay-out, ``c_k`` the step from rest with the
-step's pay-out (all steps at once).  The recurrence runs as a second-order IIR filter
-(``scipy.signal.lfilter``, ``(zI − M)⁻¹`` written by its adjugate), the steps' results to
-round-off.
+step's pay-out (all steps at once); the recurrence itself is a loop of 2×2 products (6 ms
+for 4 s of four wires).  ``scipy.signal.lfilter`` runs it in 0.1 ms, but importing
+``scipy.signal`` (which imports ``scipy.stats``) cost 0.44 s of every ``spacebed plan``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
 
 from dynamics.params import TensionLoopParams
 from dynamics.simulate.integrator import rk4_step
@@ -48,9 +47,9 @@ def predicted_tension(loop: TensionLoopParams, nominal_N: np.ndarray, t: np.ndar
     if not (dt > 0.0 and np.all(np.abs(steps - dt) <= _UNIFORM_RTOL * dt)):
         raise ValueError(f"t must be a uniform grid with a step > 0 s: its steps span {steps.min()!r}.."
                          f"{steps.max()!r} s")
-    (m00, m01), (m10, m11) = _step(loop, np.eye(2), np.zeros(2), np.zeros(2), dt)
+    step = _step(loop, np.eye(2), np.zeros(2), np.zeros(2), dt)
     forcing = _step(loop, np.zeros((2, *rate[1:].shape)), rate[:-1], rate[1:], dt)
-    forcing = np.concatenate([forcing, np.zeros((2, 1, rate.shape[1]))], axis=1)
-    poles = [1.0, -(m00 + m11), m00 * m11 - m01 * m10]
-    y = lfilter([0.0, 1.0, -m11], poles, forcing[0], axis=0) + lfilter([0.0, 0.0, m01], poles, forcing[1], axis=0)
-    return held + y
+    states = np.zeros((rate.shape[0], 2, rate.shape[1]))
+    for k in range(1, rate.shape[0]):
+        states[k] = step @ states[k - 1] + forcing[:, k - 1]
+    return held + states[:, 0]
