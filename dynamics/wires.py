@@ -17,9 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import osqp
 import pinocchio as pin
-from scipy import sparse
 
 from dynamics.errors import AllocationError
 from dynamics.outcome import Outcome, Status
@@ -203,6 +201,9 @@ class TensionAllocator:
         n_scaled = n_matrix / scale
         hessian = n_scaled.T @ n_scaled + self.regularization * np.eye(nw)
         gradient = -(n_scaled.T @ (gravity_torque_Nm / scale)) - self.regularization * self.nominal_N
+        import osqp  # here, not at the top: importing OSQP and scipy.sparse cost
+        from scipy import sparse  # 0.16 s of every CLI run, and only allocation needs them
+
         solver = osqp.OSQP()
         solver.setup(P=sparse.csc_matrix(np.triu(hessian)), q=gradient, A=sparse.eye(nw, format="csc"),
                      l=self.lower_N, u=self.upper_N, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
