@@ -31,7 +31,8 @@ Keys of ``[grid]``, ``[list]`` and ``[random]`` are scenario keys as ``--set`` t
 (quoted where dotted), each set in one place only.  Keys of ``[rig_truth]`` are rig
 parameters (:data:`planner.sweep.truth.TRUTH_KEYS`): the tension servos' spelled as
 ``spacebed trial --rig KEY=VALUE`` spells them (``pulley_friction_N``, ``sensor_bias_N``, ...),
-and ``suspension_servo_bandwidth_hz``, ``suspension_servo_damping_ratio``.  The tasks are the
+and ``suspension_servo_bandwidth_hz``, ``suspension_servo_damping_ratio``; each is moved from
+the scenario's value, on every wire from the wire's own (``[rig.per_wire]``).  The tasks are the
 cases (grid × list) times ``count`` draws (:mod:`planner.sweep.tasks`); ``plan`` solves,
 ``plan+verify`` also certifies by simulation (and with ``[rig_truth]`` replays the certified
 plan's motor schedule on the drawn rig), ``verify`` plans each case once and replays it on

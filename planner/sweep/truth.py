@@ -3,11 +3,13 @@
 A sweep's ``[rig_truth]`` table gives, per rig parameter (a key of :data:`TRUTH_KEYS`, spelled
 as ``spacebed trial --rig KEY=VALUE`` spells it: ``pulley_friction_N``), a range of its offset
 from the model's value: ``relative`` (the value times ``1 + offset``) or ``absolute`` (the value
-plus the offset).  ``declared = true`` adds the ranges the scenario declares in
-``[rig.uncertainty]`` (:data:`DECLARED`), read from each task's resolved scenario.  A draw is a
-unit number per range (uniform in [0, 1), drawn by the client from the sweep's seed); the task
-turns it into the offset, so a draw is the same on every worker.  A tuple parameter (the
-suspension servos' bandwidths) gets the same offset in every entry.
+plus the offset).  The model is the task's set-up's (:attr:`planner.setup.Setup.rig_values`):
+a tension-servo parameter moves each wire's own value (``[rig.per_wire]``, else ``[rig]``'s).
+``declared = true`` adds the ranges the scenario declares in ``[rig.uncertainty]``
+(:data:`DECLARED`), read from each task's resolved scenario.  A draw is a unit number per range
+(uniform in [0, 1), drawn by the client from the sweep's seed); the task turns it into the
+offset, so a draw is the same on every worker.  A tuple parameter (the suspension servos'
+bandwidths) gets the same offset in every entry, and so does every wire.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ from typing import TYPE_CHECKING
 from dynamics.params import RigParams, TensionLoopParams
 
 if TYPE_CHECKING:
+    from dynamics.simulate import RigValues
     from planner.problem import RigUncertainty
+    from planner.setup import Setup
 
 MODES = ("relative", "absolute")
 
@@ -83,27 +87,35 @@ class TruthRange:
         return -width, width
 
 
+def _moved(value: float, mode: str, offset: float) -> float:
+    """``value`` moved by ``offset`` (``mode`` relative or absolute)."""
+    return float(value) * (1.0 + offset) if mode == "relative" else float(value) + offset
+
+
 def with_offset(rig: RigParams, key: str, mode: str, offset: float) -> RigParams:
     """``rig`` with the parameter ``key`` (:data:`TRUTH_KEYS`) moved by ``offset`` (``mode``
     relative or absolute); raises ValueError where the parameter's checks refuse the value."""
     section_name, name = TRUTH_KEYS[key].section, TRUTH_KEYS[key].field
     section = getattr(rig, section_name)
     value = getattr(section, name)
-
-    def moved(x: float) -> float:
-        return float(x) * (1.0 + offset) if mode == "relative" else float(x) + offset
-
-    new = tuple(moved(x) for x in value) if isinstance(value, tuple) else moved(value)
+    new = tuple(_moved(x, mode, offset) for x in value) if isinstance(value, tuple) else _moved(value, mode, offset)
     return replace(rig, **{section_name: replace(section, **{name: new})})
 
 
-def parameter_value(rig: RigParams, key: str) -> float | str:
-    """The parameter's value for a results column: a number, or a list literal for a tuple whose
-    entries differ."""
-    value = getattr(getattr(rig, TRUTH_KEYS[key].section), TRUTH_KEYS[key].field)
-    if isinstance(value, tuple):
-        return float(value[0]) if len(set(value)) == 1 else "[" + ", ".join(repr(float(x)) for x in value) + "]"
-    return float(value)
+def _cell(values: tuple[float, ...]) -> float | str:
+    """A results cell of a parameter's values: a number, or a list literal where they differ."""
+    return float(values[0]) if len(set(values)) == 1 else "[" + ", ".join(repr(float(x)) for x in values) + "]"
+
+
+@dataclass(frozen=True)
+class DrawnRig:
+    """A drawn rig: its parameters (``[rig]``'s tension servo, the suspension arms'), its run-time
+    values (each wire's own tension servo), and the drawn parameters' values by results column
+    (``truth.KEY``; a tension-servo parameter's per wire, in wire order)."""
+
+    rig: RigParams
+    values: RigValues
+    columns: dict[str, float | str]
 
 
 @dataclass(frozen=True)
@@ -113,13 +125,31 @@ class TruthDraw:
     ranges: tuple[TruthRange, ...]
     units: tuple[float, ...]
 
-    def rig(self, model: RigParams, uncertainty: RigUncertainty) -> tuple[RigParams, dict[str, float | str]]:
-        """The drawn rig around ``model`` and its values by column (``truth.KEY``)."""
-        rig = model
+    def rig(self, setup: Setup) -> DrawnRig:
+        """The drawn rig around the set-up's rig model: a tension-servo parameter moved on every
+        wire from the wire's own value (``[rig.per_wire]``, else ``[rig]``'s), as
+        :attr:`planner.setup.Setup.rig_values` reads them; raises ValueError where a parameter's
+        checks refuse a moved value."""
+        rig, uncertainty = setup.rig, setup.scenario.rig_uncertainty
+        own = {wire: dict(keys) for wire, keys in setup.scenario.wire_loops.items()}
         for entry, unit in zip(self.ranges, self.units):
             low, high = entry.bounds(uncertainty)
-            rig = with_offset(rig, entry.key, entry.mode, low + (high - low) * unit)
-        return rig, {f"truth.{entry.key}": parameter_value(rig, entry.key) for entry in self.ranges}
+            offset = low + (high - low) * unit
+            rig = with_offset(rig, entry.key, entry.mode, offset)
+            for keys in own.values():
+                if entry.key in keys:
+                    keys[entry.key] = _moved(keys[entry.key], entry.mode, offset)
+        declaring = replace(setup, rig=rig, scenario=replace(setup.scenario, wire_loops=own))  # the drawn rig's set-up
+
+        def column(key: str) -> float | str:
+            place = TRUTH_KEYS[key]
+            if place.section != "tension_loop":
+                value = getattr(getattr(rig, place.section), place.field)
+                return _cell(value if isinstance(value, tuple) else (value,))
+            return _cell(tuple(own.get(wire, {}).get(key, getattr(rig.tension_loop, key))
+                               for wire in setup.robot.gimbal_frames))
+
+        return DrawnRig(rig, declaring.rig_values, {f"truth.{entry.key}": column(entry.key) for entry in self.ranges})
 
 
 def truth_columns(ranges: tuple[TruthRange, ...]) -> list[str]:

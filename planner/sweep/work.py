@@ -1,7 +1,8 @@
 """The sweep's task functions, run in a sandbox: pure functions of the scenario, its overrides
 and the drawn rig.
 
-- :func:`plan_task`: solve the scenario's OCP (``plan``), and certify it by simulation
+- :func:`plan_task`: solve the scenario's OCP (``plan``; for ``knots = "auto"`` on the grid
+  :func:`planner.knots.auto_knots` chooses), and certify it by simulation
   (``plan+verify``); with a drawn rig, replay the certified plan's motor schedule on it.
 - :func:`reference_task`: plan and certify once for the replays of a ``verify`` sweep.
 - :func:`replay_task`: replay a reference's motor schedules open loop on a drawn rig.
@@ -27,6 +28,7 @@ import numpy as np
 from dynamics.simulate import GroundResult, TorqueSeries, simulate_ground
 from planner.certification import Certified, certify
 from planner.errors import printable
+from planner.knots import auto_knots
 from planner.limits import Quantity, Stage, limits_for
 from planner.pipeline import build_ocp, make_setup
 from planner.plan import LimitReport, worst_of
@@ -83,9 +85,14 @@ def _limit_columns(reports: Iterable[LimitReport]) -> dict[str, Cell]:
 
 
 def _solve(setup: Setup, verify: bool) -> tuple[TaskResult, Certified | None]:
-    """Plan, and certify if ``verify`` and the plan is feasible."""
-    ocp = build_ocp(setup)
-    plan = ocp.solve()
+    """Plan (on the grid :func:`planner.knots.auto_knots` chooses where the scenario's knots are
+    "auto"), and certify if ``verify`` and the plan is feasible."""
+    if setup.scenario.chooses_knots:
+        choice = auto_knots(setup)
+        ocp, plan = choice.ocp, choice.plan
+    else:
+        ocp = build_ocp(setup)
+        plan = ocp.solve()
     values: dict[str, Cell] = {"solver": plan.solver.name, "iterations": plan.solver.iterations, "rounds": 0,
                                "build_time_s": plan.solver.build_time_s, "solve_time_s": plan.solver.solve_time_s}
     if not verify or not plan.feasible:
@@ -122,16 +129,18 @@ def _joint_error(q_space: np.ndarray, ground: GroundResult, arm_q: np.ndarray, e
 
 def _replay(setup: Setup, reference: Reference, truth: TruthDraw) -> tuple[dict[str, Cell], list[LimitReport],
                                                                             list[str]]:
-    """Replay the reference's schedules on the drawn rig: the truth columns, the limits checked
-    on the compensated run, and what went wrong."""
-    rig, values = truth.rig(setup.rig, setup.scenario.rig_uncertainty)
+    """Replay the reference's schedules on the drawn rig (around the set-up's, each wire's own
+    tension servo included): the truth columns, the limits checked on the compensated run, and
+    what went wrong."""
+    drawn = truth.rig(setup)
+    values: dict[str, Cell] = dict(drawn.columns)
     t, robot = reference.t, setup.robot
     arm_q = robot.arm_q_indices
 
     def run(tau: np.ndarray, every: int) -> GroundResult:
-        return simulate_ground(robot, rig, setup.arms, TorqueSeries(t[:-1], tau), (0.0, float(t[-1])),
+        return simulate_ground(robot, drawn.rig, setup.arms, TorqueSeries(t[:-1], tau), (0.0, float(t[-1])),
                                reference.q0, reference.v0, dt=float(t[1] - t[0]), tensions_N=setup.nominal_tensions_N,
-                               record_every=every)
+                               record_every=every, rig_values=drawn.values)
 
     started = time.perf_counter()
     compensated = run(reference.tau_rig, 1)
@@ -165,8 +174,7 @@ def plan_task(scenario: str, overrides: tuple[str, ...], verify: bool, truth: Tr
         if truth is None:
             return result
         if certified is None or not certified.plan.feasible:
-            drawn = truth.rig(setup.rig, setup.scenario.rig_uncertainty)[1]
-            return TaskResult(result.status, result.message, {**result.values, **drawn})
+            return TaskResult(result.status, result.message, {**result.values, **truth.rig(setup).columns})
         values, _, _ = _replay(setup, _reference(setup, certified, result), truth)
         values.pop("verify_time_s")
         return TaskResult(result.status, result.message, {**result.values, **values})
