@@ -12,8 +12,10 @@ certifies on the 1 ms grid (:func:`check_on_fine_grid`):
 - end accuracy: the space replay of those torques ends within ``end_tolerance_m`` of every
   end-effector target and ``end_tolerance_rad`` of every joint target.
 
-A grid whose solve fails or misses counts as not certified and the next is tried.  The
-verification by simulation on the rig (:mod:`planner.verify`) and the certification rounds
+A scenario with ``knots = "auto"`` (the default) is planned this way by ``spacebed plan`` and
+by sweeps; that it allows a candidate (:func:`planner.problem.knot_candidates`) is checked when
+it loads.  A grid whose solve fails or misses counts as not certified and the next is tried.
+The verification by simulation on the rig (:mod:`planner.verify`) and the certification rounds
 (:mod:`planner.certification`) follow as for a given grid.  The grid is uniform; where the
 coarsest passing grid is too fine in one place only, it is finer everywhere.
 
@@ -37,14 +39,14 @@ from planner.limits import Quantity, Stage, limits_for
 from planner.ocp import OCP
 from planner.pipeline import build_ocp, goal_of, ocp_settings
 from planner.plan import LimitReport, Plan, worst_of
-from planner.problem import least_duration_s
+from planner.problem import KNOT_CANDIDATES, knot_candidates
 from planner.rig import plan_rig_schedule
 from planner.setup import Setup, fine_times
 from planner.trajectory import sample_plan
 
 __all__ = ["CANDIDATES", "GridCheck", "KnotsChoice", "auto_knots", "check_on_fine_grid"]
 
-CANDIDATES = (4, 5, 6, 8, 10, 12, 16, 20, 25, 32, 40, 50, 64, 80, 100, 128, 160, 200, 256, 320, 400)
+CANDIDATES = KNOT_CANDIDATES
 """Numbers of knots tried, in this order (each about 1.25 times the last)."""
 
 END_FRACTION = 0.1
@@ -155,15 +157,10 @@ def check_on_fine_grid(setup: Setup, plan: Plan, end_tolerance_m: float, end_tol
 
 
 def _candidates(setup: Setup, candidates: tuple[int, ...]) -> list[int]:
-    """The candidates the scenario allows: at least one knot per waypoint and one more, and (for a
-    fixed duration) at most one knot interval per rig period."""
-    scenario = setup.scenario
-    fewest = len(setup.targets.waypoints_q) + 1
-    allowed = [k for k in candidates if k >= fewest]
-    if scenario.duration_s is not None:
-        period = setup.rig.sample_period_s
-        allowed = [k for k in allowed if least_duration_s(k, period) <= scenario.duration_s + 1e-12]
-    return allowed
+    """The candidates the scenario allows: at least one knot interval per waypoint and one more, and
+    (for a fixed duration) at least one rig period per knot interval."""
+    targets = len(setup.targets.waypoints_q) + 1
+    return list(knot_candidates(targets, setup.scenario.duration_s, setup.rig.sample_period_s, candidates))
 
 
 def auto_knots(setup: Setup, candidates: tuple[int, ...] = CANDIDATES, end_tolerance_m: float | None = None,
@@ -178,10 +175,9 @@ def auto_knots(setup: Setup, candidates: tuple[int, ...] = CANDIDATES, end_toler
     if not allowed:
         raise ValueError(f"knots = 'auto': none of the candidates {candidates} fits scenario {setup.scenario.name}")
     checks: list[GridCheck] = []
-    base = ocp_settings(setup.scenario)
     for knots in allowed:
         started = time.perf_counter()
-        ocp = build_ocp(setup, replace(base, knots=knots))
+        ocp = build_ocp(setup, ocp_settings(setup.scenario, knots))
         plan = ocp.solve()
         check = check_on_fine_grid(setup, plan, tol_m, tol_rad)
         checks.append(replace(check, elapsed_s=time.perf_counter() - started))

@@ -16,18 +16,30 @@ from planner.setup import Setup, fine_times, make_setup
 __all__ = ["build_ocp", "fine_times", "goal_of", "make_setup", "ocp_settings"]
 
 
-def ocp_settings(scenario: Scenario) -> OCPSettings:
-    """The OCP's horizon and weights from the scenario (its limits come from the limits table)."""
+def _grid(scenario: Scenario, knots: int | None) -> int:
+    """``knots`` if given, else the scenario's; a scenario with ``knots = "auto"`` has none to give
+    (:func:`planner.knots.auto_knots` chooses) and raises ValueError."""
+    grid = scenario.knots if knots is None else knots
+    if not isinstance(grid, int):
+        raise ValueError(f"scenario {scenario.name} has knots = {grid!r}: give the number of knots, or plan it with "
+                         "planner.knots.auto_knots")
+    return grid
+
+
+def ocp_settings(scenario: Scenario, knots: int | None = None) -> OCPSettings:
+    """The OCP's horizon and weights from the scenario (its limits come from the limits table), on
+    ``knots`` intervals (default the scenario's; required where its knots are "auto")."""
     weights = scenario.weights
-    return OCPSettings(duration_s=scenario.duration_s, knots=scenario.knots, weight_effort=weights.effort,
+    return OCPSettings(duration_s=scenario.duration_s, knots=_grid(scenario, knots), weight_effort=weights.effort,
                        weight_base_attitude=weights.base_attitude, weight_smoothness=weights.smoothness)
 
 
 def goal_of(setup: Setup, knots: int | None = None) -> Goal:
     """End conditions: joint goals as joint equalities, position goals at the end effectors,
-    waypoints at evenly spaced knots of ``knots`` intervals (default the scenario's)."""
+    waypoints at evenly spaced knots of ``knots`` intervals (default the scenario's; required
+    where its knots are "auto")."""
     scenario, robot = setup.scenario, setup.robot
-    knots = scenario.knots if knots is None else knots
+    knots = _grid(scenario, knots)
     names = list(robot.arm_joint_names)
     joints: dict[int, float] = {}
     positions: dict[str, np.ndarray] = {}
@@ -47,6 +59,7 @@ def goal_of(setup: Setup, knots: int | None = None) -> Goal:
 
 
 def build_ocp(setup: Setup, settings: OCPSettings | None = None) -> OCP:
-    """The scenario's OCP, built (not solved); ``settings`` default to :func:`ocp_settings`."""
+    """The scenario's OCP, built (not solved); ``settings`` default to :func:`ocp_settings` (a scenario
+    with knots "auto" needs them)."""
     settings = ocp_settings(setup.scenario) if settings is None else settings
     return OCP(ConstantAccelerationCollocation(setup, settings, goal_of(setup, settings.knots), setup.targets.goal_q))

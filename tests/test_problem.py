@@ -191,7 +191,8 @@ def test_set_goal_joints_replaces_the_position_and_waypoints_replace_the_goal() 
 def test_defaults_fill_every_omitted_key(tmp_path: Path) -> None:
     scenario = load_scenario(write(tmp_path, MINIMAL))
     assert (scenario.robot, scenario.base, scenario.duration_s, scenario.knots) == (
-        "dual-arm", "free-floating", 4.0, 40)
+        "dual-arm", "free-floating", 4.0, "auto")
+    assert scenario.chooses_knots
     assert scenario.weights == Weights() and scenario.limits == Limits()
     assert scenario.limits.tension_margin_N == kgf_to_newton(0.5)
     assert scenario.start["right"] == (0.0,) * 6

@@ -18,7 +18,8 @@ REPORT = "runs/reach/report.json"
 WAYPOINT = "[0.0, -0.2, 1.1, 0.0, -0.8, 0.0, 0.0, -0.2, 1.1, 0.0, -0.8, 0.0]"
 OVERRIDES = {
     "dual-arm-reach": [["duration=min"], ["limits.torque_scale=0.5", "goal.left.joints=[0.1, -0.1, 0.9, 0, -0.7, 0]"],
-                       [f"waypoints=[{WAYPOINT}, {WAYPOINT}]", "knots=10", "duration=2.5"]],
+                       [f"waypoints=[{WAYPOINT}, {WAYPOINT}]", "knots=10", "duration=2.5"], ["knots=auto"],
+                       ["knots=auto", "duration=min", f"waypoints=[{WAYPOINT}, {WAYPOINT}]"]],
     "single-arm-reach": [["weights.effort=3", "rig.suspension_height_m=2.75", "start.left=[0, 0, 0.5, 0, 0, 0]"]],
     "two-link-point-to-point": [["base=fixed", "limits.gravity_margin_Nm=0", "limits.tension_margin_N=10"],
                                 ["rig.per_wire.gimbal_J2.pulley_friction_N=2.0",
@@ -87,6 +88,10 @@ BAD = {
     "start of the wrong length": (resolved(start={"left": [0.0]}), "start.left", ["wrong length 1"]),
     "goal and waypoints": (resolved(waypoints=[[0.0] * 12]), "goal", ["exactly one of"]),
     "duration too short": (resolved(duration=0.1), "duration", ["too short for 20 knots"]),
+    "duration too short for auto": (resolved(knots="auto", duration=0.03), "duration",
+                                    ["too short for knots = 'auto' (its coarsest grid: 4 knots)", "at least 0.04 s"]),
+    "knots neither a number nor auto": (resolved(knots="fast"), "knots",
+                                        ["an integer in [4, 400] or the string 'auto'"]),
     "robot gone": (resolved(robot="/no/such/robot.urdf"), "robot", ["no such robot or file /no/such/robot.urdf"]),
     "a wire the robot lacks": (resolved(rig={"per_wire": {"gimbal_J2": {"sensor_bias_N": 0.3}}}),
                                "rig.per_wire.gimbal_J2", ["unknown wire; allowed wires: left/gimbal_J3, "

@@ -19,7 +19,8 @@ from dynamics.errors import FrameNotFoundError, SuspensionReachError
 from planner.errors import InputError
 
 if TYPE_CHECKING:
-    from planner.plan import LimitReport
+    from planner.ocp import OCP
+    from planner.plan import LimitReport, Plan
     from planner.problem import Scenario
     from planner.setup import Setup
 
@@ -76,10 +77,46 @@ def _given_path(name: str, value: str) -> Path:
     return Path(value)
 
 
+def _first_plan(setup: Setup, warm: Plan | None, warm_text: str | None, total: int
+                ) -> tuple[OCP, Plan, dict[str, object]]:
+    """The OCP and its first plan, with what report.json adds: on the scenario's grid (warm-started
+    from ``warm``, the plan of ``--warm-start warm_text``, if given), or, for ``knots = "auto"``, on
+    the grid :func:`planner.knots.auto_knots` chooses (report.json ``"knots_choice"``)."""
+    from planner.knots import auto_knots
+    from planner.pipeline import build_ocp
+
+    scenario = setup.scenario
+    if scenario.chooses_knots:
+        if warm is not None:
+            raise InputError(f"--warm-start {warm_text}: scenario {scenario.name} has knots = 'auto', which "
+                             f"chooses its own grid; to warm-start, plan on the earlier run's: "
+                             f"--set knots={warm.a_arm.shape[0]}")
+        choice = auto_knots(setup)
+        tried = ", ".join(str(check.knots) for check in choice.checks)
+        verdict = "certified" if choice.ok else "none certified, the last kept"
+        _progress(2, total, f"grid chosen: {choice.knots} knots ({verdict} on the 1 ms grid; {len(choice.checks)} "
+                            f"grid(s) tried: {tried}; {sum(check.elapsed_s for check in choice.checks):.2f} s), "
+                            f"{choice.ocp.n_variables} variables, {choice.ocp.n_constraints} constraints")
+        for check in choice.checks:
+            if not check.ok:
+                print(f"      {check.knots} knots not certified: {check.message}", flush=True)
+        return choice.ocp, choice.plan, {"knots_choice": choice.to_dict()}
+    ocp = build_ocp(setup)
+    _progress(2, total, f"OCP built in {ocp.build_time_s:.2f} s: {scenario.knots} knots, {ocp.n_variables} "
+                        f"variables, {ocp.n_constraints} constraints")
+    if warm is not None and warm.decision.size != ocp.n_variables:
+        raise InputError(f"--warm-start {warm_text}: its plan has {warm.decision.size} decision variables, "
+                         f"this problem {ocp.n_variables}: same robot, knots and duration mode needed")
+    if warm is not None and warm.multipliers is not None and warm.multipliers[1].size != ocp.n_constraints:
+        raise InputError(f"--warm-start {warm_text}: its plan.npz has {warm.multipliers[1].size} constraint "
+                         f"multipliers (ocp_lam_g), this problem {ocp.n_constraints} constraints")
+    return ocp, ocp.solve(warm_start=warm), {}
+
+
 def plan_command(args: argparse.Namespace) -> int:
     from planner.certification import certify
     from planner.output import check_out_dir
-    from planner.pipeline import build_ocp, make_setup
+    from planner.pipeline import make_setup
     from planner.plan import PlanStatus
     from planner.problem import load_scenario
     from planner.run import check_plan_fits, load_plan, report_dict, write_run
@@ -95,20 +132,11 @@ def plan_command(args: argparse.Namespace) -> int:
     if warm_dir is not None and warm is not None:
         check_plan_fits(warm_dir, warm, setup.robot)
     _progress(1, total, f"scenario {scenario.name}: {scenario.description}")
-    ocp = build_ocp(setup)
-    _progress(2, total, f"OCP built in {ocp.build_time_s:.2f} s: {scenario.knots} knots, {ocp.n_variables} "
-                        f"variables, {ocp.n_constraints} constraints")
-    if warm is not None and warm.decision.size != ocp.n_variables:
-        raise InputError(f"--warm-start {args.warm_start}: its plan has {warm.decision.size} decision variables, "
-                         f"this problem {ocp.n_variables}: same robot, knots and duration mode needed")
-    if warm is not None and warm.multipliers is not None and warm.multipliers[1].size != ocp.n_constraints:
-        raise InputError(f"--warm-start {args.warm_start}: its plan.npz has {warm.multipliers[1].size} constraint "
-                         f"multipliers (ocp_lam_g), this problem {ocp.n_constraints} constraints")
-    plan = ocp.solve(warm_start=warm)
+    ocp, plan, extra = _first_plan(setup, warm, args.warm_start, total)
     _progress(3, total, f"{plan.solver.return_status}, {plan.solver.iterations} iterations, "
                         f"{plan.solver.solve_time_s:.2f} s; plan {plan.status.value}")
     if not plan.feasible:
-        report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message)
+        report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message) | extra
         write_run(out, args.force, report)
         _table(plan.limits, {})
         print(f"infeasible: {plan.message}\nwrote {out / 'report.json'} (no plan.npz)")
@@ -116,23 +144,23 @@ def plan_command(args: argparse.Namespace) -> int:
     try:
         certified = certify(setup, ocp, plan, tracking=args.tracking)
     except SuspensionReachError as error:
-        report = report_dict(setup, plan, PlanStatus.FAILED, plan.limits, None, f"rig schedule: {error}")
+        report = report_dict(setup, plan, PlanStatus.FAILED, plan.limits, None, f"rig schedule: {error}") | extra
         write_run(out, args.force, report)
         print(f"failed: rig schedule: {error}")
         return EXIT_FAILED
     plan, schedule, verification = certified.plan, certified.schedule, certified.verification
-    rounds = {"certification": list(certified.rounds)}
+    extra |= {"certification": list(certified.rounds)}
     _progress(4, total, f"rig schedules: {len(setup.arms)} suspension arm(s), {len(schedule.wire_names)} wires; "
                         f"rig motor schedule (feed-forward) {verification.fidelity['max_rig_feedforward_Nm']:.3g} N·m")
     if not plan.feasible:
-        report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message) | rounds
+        report = report_dict(setup, plan, plan.status, plan.limits, None, plan.message) | extra
         write_run(out, args.force, report)
         print(f"infeasible after {len(certified.rounds)} certification round(s): {plan.message}")
         return EXIT_FAILED
     certification = f" after {len(certified.rounds)} certification round(s)" if certified.rounds else ""
     _progress(5, total, f"verification by simulation{certification}: {verification.message}")
     status = PlanStatus.OK if verification.ok else PlanStatus.FAILED
-    report = report_dict(setup, plan, status, verification.limits, verification, verification.message) | rounds
+    report = report_dict(setup, plan, status, verification.limits, verification, verification.message) | extra
     write_run(out, args.force, report, setup, plan, schedule, verification,
               plots=None if args.no_plots else _plots)
     _table(verification.limits, verification.fidelity)

@@ -8,11 +8,13 @@ names where they are not SI-obvious)::
     description = "Both arms reach forward; free-floating base."   # required, one line
     robot = "dual-arm"       # "dual-arm" | "single-arm" | "two-link" | path of a URDF file
     base = "free-floating"   # "free-floating" | "fixed" (single-arm, two-link: "fixed" only)
-    duration = 4.0           # s, in (0, 120], at least knots × 10 ms, whole 1 ms steps; or "min"
-    knots = 40               # OCP intervals, integer in [4, 400]
+    duration = 4.0           # s, in (0, 120], at least knots × 10 ms, whole 10 ms rig periods; or "min"
+    knots = "auto"           # OCP intervals, integer in [4, 400]; or "auto": the coarsest grid of
+                             # KNOT_CANDIDATES whose plan certifies on the 1 ms grid
     [start]                  # rad per arm ("left", "right"; "arm" for two-link); omitted: zeros
     [goal.left]              # per arm one of: joints = [...] (rad), position = [x, y, z] (m, W)
     waypoints = [[...]]      # instead of [goal]: at most `knots` full arm-joint vectors (rad), the last is the goal
+                             # ("auto": at most the finest candidate that fits the duration)
     [weights]                # effort, base_attitude, smoothness, all in [0, 1e6]
     [limits]                 # torque_scale, speed_scale, gravity_margin_Nm, inclination_rad,
                              # tension_margin_N
@@ -24,7 +26,7 @@ names where they are not SI-obvious)::
 
 Defaults: ``robot = "dual-arm"``; ``base = "free-floating"`` for the dual-arm
 robot and URDF files, ``"fixed"`` for the others; ``duration = 4.0``;
-``knots = 40``; an arm omitted from ``[goal]`` holds its start joints; the
+``knots = "auto"``; an arm omitted from ``[goal]`` holds its start joints; the
 weights and limits of :class:`Weights` and :class:`Limits`; the suspension
 height of :class:`dynamics.params.RigParams`.
 
@@ -52,6 +54,7 @@ time grids allow), :mod:`~planner.problem.schema` (the sections),
 from planner.problem.read import BUILTIN_DIR, DEFAULT_SCENARIO, builtin_scenarios, load_scenario, scenario_from_resolved
 from planner.problem.robots import RIG_EXTENT_M, highest_gimbal_m
 from planner.problem.scenario import (
+    AUTO_KNOTS,
     BASE_MODES,
     BUILTIN_ROBOTS,
     FIXED_ONLY_ROBOTS,
@@ -77,12 +80,13 @@ from planner.problem.schema import (
     TOP_KEYS,
 )
 from planner.problem.targets import ResolvedTargets, resolve_targets
-from planner.problem.timing import FINE_STEP_S, MAX_DURATION_S, least_duration_s
+from planner.problem.timing import FINE_STEP_S, KNOT_CANDIDATES, MAX_DURATION_S, knot_candidates, least_duration_s
 
 __all__ = [
-    "BASE_MODES", "BUILTIN_DIR", "BUILTIN_ROBOTS", "DEFAULT_DURATION_S", "DEFAULT_KNOTS", "DEFAULT_SCENARIO",
-    "FINE_STEP_S", "FIXED_ONLY_ROBOTS", "GOAL_KEYS", "KNOTS_RANGE", "LIMIT_RANGES", "MAX_DURATION_S", "MAX_WEIGHT",
-    "MINIMUM_TIME", "RIG_EXTENT_M", "RIG_KEYS", "TENSION_LOOP_RANGES", "TOP_KEYS", "TWO_LINK_ARM", "ArmGoal",
-    "Limits", "ResolvedTargets", "RigUncertainty", "RobotArm", "Scenario", "Weights", "builtin_scenarios",
-    "highest_gimbal_m", "least_duration_s", "load_scenario", "resolve_targets", "robot_arms", "scenario_from_resolved",
+    "AUTO_KNOTS", "BASE_MODES", "BUILTIN_DIR", "BUILTIN_ROBOTS", "DEFAULT_DURATION_S", "DEFAULT_KNOTS",
+    "DEFAULT_SCENARIO", "FINE_STEP_S", "FIXED_ONLY_ROBOTS", "GOAL_KEYS", "KNOTS_RANGE", "KNOT_CANDIDATES",
+    "LIMIT_RANGES", "MAX_DURATION_S", "MAX_WEIGHT", "MINIMUM_TIME", "RIG_EXTENT_M", "RIG_KEYS", "TENSION_LOOP_RANGES",
+    "TOP_KEYS", "TWO_LINK_ARM", "ArmGoal", "Limits", "ResolvedTargets", "RigUncertainty", "RobotArm", "Scenario",
+    "Weights", "builtin_scenarios", "highest_gimbal_m", "knot_candidates", "least_duration_s", "load_scenario",
+    "resolve_targets", "robot_arms", "scenario_from_resolved",
 ]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from dynamics.params import RigParams, TensionLoopParams, WireParams, kgf_to_newton
 from dynamics.robot import RobotModel, fixed_base_robot, load_urdf, single_arm, space_robot, two_link_arm
@@ -27,6 +27,9 @@ TENSION_LOOP_KEYS = ("pulley_friction_N", "friction_compensation", "friction_vel
 
 MINIMUM_TIME = "min"
 """The ``duration`` of a minimum-time scenario."""
+
+AUTO_KNOTS: Literal["auto"] = "auto"
+"""The ``knots`` of a scenario whose grid chooses itself (:func:`planner.knots.auto_knots`)."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +145,8 @@ class Scenario:
     - base: "free-floating" or "fixed".
     - duration_s: manoeuvre duration in s (at least knots rig periods, whole 1 ms steps);
       None for minimum time.
-    - knots: OCP intervals.
+    - knots: OCP intervals, or "auto" (:data:`AUTO_KNOTS`: the coarsest grid whose plan certifies
+      on the 1 ms grid, :func:`planner.knots.auto_knots`).
     - start: arm name -> joint angles in rad (every arm).
     - goal: arm name -> ArmGoal (every arm; empty when waypoints are given).
     - waypoints: full arm-joint vectors in rad (robot.arm_joint_names order),
@@ -163,7 +167,7 @@ class Scenario:
     urdf: Path | None
     base: str
     duration_s: float | None
-    knots: int
+    knots: int | Literal["auto"]
     start: dict[str, tuple[float, ...]]
     goal: dict[str, ArmGoal]
     waypoints: tuple[tuple[float, ...], ...]
@@ -179,6 +183,11 @@ class Scenario:
     def minimum_time(self) -> bool:
         """True if the duration is to be minimised ("min")."""
         return self.duration_s is None
+
+    @property
+    def chooses_knots(self) -> bool:
+        """True if the grid chooses itself (``knots = "auto"``)."""
+        return self.knots == AUTO_KNOTS
 
     @property
     def floating(self) -> bool:

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 from dataclasses import fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from dynamics.params import RigParams, TensionLoopParams, WireParams
 from dynamics.robot import RobotModel
 from planner.problem.robots import RIG_EXTENT_M, highest_gimbal_m, read_robot, robot_model
 from planner.problem.scenario import (
+    AUTO_KNOTS,
     BASE_MODES,
     FIXED_ONLY_ROBOTS,
     MINIMUM_TIME,
@@ -32,8 +33,10 @@ from planner.problem.scenario import (
 )
 from planner.problem.timing import (
     FINE_STEP_S,
+    KNOT_CANDIDATES,
     MAX_DURATION_S,
     WHOLE_STEP_TOLERANCE,
+    knot_candidates,
     least_duration_s,
     whole_periods,
 )
@@ -67,8 +70,11 @@ takes the same keys and ranges."""
 RIG_KEYS = ("suspension_height_m", "uncertainty", "per_wire", *TENSION_LOOP_RANGES)
 
 DEFAULT_DURATION_S = 4.0
-DEFAULT_KNOTS = 40
+DEFAULT_KNOTS: Literal["auto"] = AUTO_KNOTS
 KNOTS_RANGE = (4, 400)
+AUTO_ALLOWED = (f" or the string {AUTO_KNOTS!r} (the coarsest grid of {', '.join(map(str, KNOT_CANDIDATES))} knots "
+                "whose plan certifies on the 1 ms grid)")
+"""What ``knots`` allows besides an integer of :data:`KNOTS_RANGE`, in words."""
 
 MAX_WEIGHT = 1.0e6
 """Largest cost weight: a larger one only rescales the cost, and could overflow it."""
@@ -92,16 +98,27 @@ def _base(ctx: Context, value: object, robot: str) -> str:
     return choice(ctx, "base", value, BASE_MODES)
 
 
-def _duration(ctx: Context, value: object, knots: int) -> float | None:
+def _knots(ctx: Context, value: object) -> int | Literal["auto"]:
+    if value == AUTO_KNOTS:
+        return AUTO_KNOTS
+    return integer(ctx, "knots", value, *KNOTS_RANGE, also=AUTO_ALLOWED)
+
+
+def _duration(ctx: Context, value: object, knots: int | Literal["auto"]) -> float | None:
+    """The duration in s (None for minimum time): at least one rig period per knot interval of
+    ``knots`` (for "auto", of its coarsest grid), a whole number of rig periods."""
     if value == MINIMUM_TIME:
         return None
     duration = number(ctx, "duration", value, Range("s", 0.0, MAX_DURATION_S, low_open=True),
                       also=f" or the string {MINIMUM_TIME!r}")
     period = RigParams().sample_period_s
-    least = least_duration_s(knots, period)
+    fewest = knots if isinstance(knots, int) else min(KNOT_CANDIDATES)
+    least = least_duration_s(fewest, period)
     if duration < least - WHOLE_STEP_TOLERANCE * FINE_STEP_S:
-        ctx.fail("duration", value, f"too short for {knots} knots: allowed at least {least:g} s, one rig "
-                 f"period ({period * 1e3:g} ms) per knot interval (or fewer knots)")
+        grid = (f"{knots} knots" if isinstance(knots, int)
+                else f"knots = {AUTO_KNOTS!r} (its coarsest grid: {fewest} knots)")
+        ctx.fail("duration", value, f"too short for {grid}: allowed at least {least:g} s, one rig period "
+                 f"({period * 1e3:g} ms) per knot interval{' (or fewer knots)' if isinstance(knots, int) else ''}")
     if not whole_periods(duration, period):
         ctx.fail("duration", value, f"not a whole number of {period * 1e3:g} ms rig periods: "
                  f"allowed a multiple of {period:g} s")
@@ -212,27 +229,33 @@ def _goal(ctx: Context, value: object, robot: RobotModel,
             for arm in arms}
 
 
-def _waypoints(ctx: Context, value: object, robot: RobotModel, knots: int) -> tuple[tuple[float, ...], ...]:
-    """Waypoints, at most one per knot (each is imposed at its own knot)."""
-    allowed = (f"a non-empty list of at most {knots} (knots) lists of {len(robot.arm_joint_names)} joint "
+def _waypoints(ctx: Context, value: object, robot: RobotModel, knots: int | Literal["auto"],
+               duration: float | None) -> tuple[tuple[float, ...], ...]:
+    """Waypoints, at most one per knot (each is imposed at its own knot); for "auto", at most
+    one per knot of the finest grid it may choose in ``duration`` (s; None: minimum time)."""
+    most = knots if isinstance(knots, int) else max(knot_candidates(1, duration, RigParams().sample_period_s))
+    within = "" if duration is None else f", one rig period per knot interval in {duration:g} s"
+    grid = "knots" if isinstance(knots, int) else f"the finest grid knots = {AUTO_KNOTS!r} may choose{within}"
+    allowed = (f"a non-empty list of at most {most} ({grid}) lists of {len(robot.arm_joint_names)} joint "
                f"angles in rad")
     if not isinstance(value, list) or not value:
         ctx.fail("waypoints", value, f"wrong type: allowed {allowed}")
-    if len(value) > knots:
+    if len(value) > most:
         ctx.fail("waypoints", value, f"{len(value)} waypoints: allowed {allowed}")
     return tuple(joint_vector(ctx, f"waypoints[{i}]", item, robot.arm_joint_names, robot)
                  for i, item in enumerate(value))
 
 
 def _targets(ctx: Context, raw: dict[str, Any], robot: RobotModel, start: dict[str, tuple[float, ...]],
-             knots: int) -> tuple[dict[str, ArmGoal], tuple[tuple[float, ...], ...]]:
+             knots: int | Literal["auto"], duration: float | None
+             ) -> tuple[dict[str, ArmGoal], tuple[tuple[float, ...], ...]]:
     has_goal, has_waypoints = "goal" in raw, "waypoints" in raw
     if has_goal == has_waypoints:
         ctx.fail("goal", raw.get("goal", MISSING),
                  "allowed exactly one of a [goal] table or a waypoints list")
     if has_goal:
         return _goal(ctx, raw["goal"], robot, start), ()
-    return {}, _waypoints(ctx, raw["waypoints"], robot, knots)
+    return {}, _waypoints(ctx, raw["waypoints"], robot, knots, duration)
 
 
 def build_scenario(raw: dict[str, Any], ctx: Context, name: str, source: Path | None,
@@ -244,10 +267,10 @@ def build_scenario(raw: dict[str, Any], ctx: Context, name: str, source: Path | 
     default_base = "fixed" if robot_name in FIXED_ONLY_ROBOTS else "free-floating"
     base = _base(ctx, raw.get("base", default_base), robot_name)
     robot = robot_model(ctx, robot_name, urdf, base == "free-floating")
-    knots = integer(ctx, "knots", raw.get("knots", DEFAULT_KNOTS), *KNOTS_RANGE)
+    knots = _knots(ctx, raw.get("knots", DEFAULT_KNOTS))
     duration = _duration(ctx, raw.get("duration", DEFAULT_DURATION_S), knots)
     start = _start(ctx, raw.get("start", {}), robot)
-    goal, waypoints = _targets(ctx, raw, robot, start, knots)
+    goal, waypoints = _targets(ctx, raw, robot, start, knots, duration)
     return Scenario(
         name=name, source=source, description=description, robot=robot_name, urdf=urdf, base=base,
         duration_s=duration, knots=knots, start=start, goal=goal, waypoints=waypoints,

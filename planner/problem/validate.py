@@ -113,9 +113,9 @@ def number(ctx: Context, key: str, value: object, allowed: Range, also: str = ""
     return x
 
 
-def integer(ctx: Context, key: str, value: object, low: int, high: int) -> int:
-    """An integer in [low, high]."""
-    expected = f"an integer in [{low}, {high}]"
+def integer(ctx: Context, key: str, value: object, low: int, high: int, also: str = "") -> int:
+    """An integer in [low, high] (``also``: other allowed values, in words)."""
+    expected = f"an integer in [{low}, {high}]{also}"
     if not isinstance(value, int) or isinstance(value, bool):
         _type_error(ctx, key, value, expected)
     if not low <= value <= high:
