@@ -21,7 +21,7 @@ from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
 from dynamics.wires import constant_tensions
 from planner.plan import Plan
-from planner.problem import FINE_STEP_S, ResolvedTargets, Scenario, resolve_targets
+from planner.problem import FINE_STEP_S, ResolvedTargets, Scenario, check_clear, resolve_targets
 
 
 @dataclass(frozen=True)
@@ -63,14 +63,16 @@ def wire_loops(rig: RigParams, per_wire: Mapping[str, Mapping[str, float]], wire
 
 
 def make_setup(scenario: Scenario) -> Setup:
-    """Build the models and resolve the targets (raises ScenarioError on unreachable ones)."""
+    """Build the models and resolve the targets (raises ScenarioError on unreachable ones and on
+    postures of the scenario's own closer than the clearance)."""
     robot = scenario.robot_model()
     rig = scenario.rig_params()
     targets = resolve_targets(scenario, robot)
     arms = suspension_for(robot, rig)
+    collision = collision_model(robot, arms, rig)
+    check_clear(scenario, robot, arms, collision, targets)
     return Setup(scenario=scenario, robot=robot, rig=rig, arms=arms, targets=targets,
-                 nominal_tensions_N=constant_tensions(robot, rig.gravity_m_s2).tensions_N,
-                 collision=collision_model(robot, arms, rig))
+                 nominal_tensions_N=constant_tensions(robot, rig.gravity_m_s2).tensions_N, collision=collision)
 
 
 def fine_times(plan: Plan) -> np.ndarray:

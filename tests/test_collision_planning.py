@@ -130,3 +130,21 @@ def test_the_retimer_refuses_a_path_through_a_collision(cross, tmp_path: Path):
     with pytest.raises(InputError, match=r"the path leaves \w*collision \[0.05, inf\] m at .* vs .* on the way to "
                                          r"waypoints\[0\]"):
         run_retime(source, tmp_path / "out", force=False)
+
+
+@pytest.mark.parametrize("key, start_right, goal_right", [
+    ("goal", [0.0, -0.2, 1.0, 0.0, -0.8, 0.0], [1.4, -0.2, 1.0, 0.0, -0.8, 0.0]),
+    ("start", [1.4, -0.2, 1.0, 0.0, -0.8, 0.0], [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]),
+])
+def test_a_posture_of_the_scenario_s_own_inside_the_clearance_is_bad_input(tmp_path: Path, capsys, key: str,
+                                                                            start_right: list, goal_right: list):
+    """The right arm turned 1.4 rad into the left one: no plan can keep the clearance there."""
+    source = tmp_path / "into.toml"
+    source.write_text('description = "into the other arm"\nrobot = "dual-arm"\nbase = "free-floating"\n'
+                      f"[start]\nleft = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]\nright = {start_right}\n"
+                      f"[goal.left]\njoints = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]\n[goal.right]\njoints = {goal_right}\n")
+    out = tmp_path / "run"
+    assert main(["plan", str(source), "--out", str(out), "--no-plots"]) == 2
+    message = capsys.readouterr().err
+    assert f"{source}: {key} = " in message and "right/link" in message and "limits.clearance_m = 0.05 m" in message
+    assert not out.exists()

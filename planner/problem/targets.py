@@ -3,7 +3,9 @@ whether the rig's suspension arms can follow the gimbals there.
 
 Errors are :class:`~planner.errors.UnreachableTargetError`, naming the scenario's
 file (``"--set"`` for an overridden key), the key of the target, its value and
-why it cannot be reached.
+why it cannot be reached; :func:`check_clear` refuses (``ScenarioError``) a posture the
+user gave (the start, a waypoint, joint goals) that puts two bodies closer than the
+clearance, which no plan could then keep.
 """
 
 from __future__ import annotations
@@ -15,8 +17,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from dynamics.collision import CollisionScene
 from dynamics.errors import SuspensionReachError
+from dynamics.geometry import CollisionModel
 from dynamics.robot import RobotModel
+from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
 from dynamics.wires import gimbal_positions
 from planner.ik import POSITION_TOLERANCE_M, solve_position_ik
@@ -130,3 +135,31 @@ def resolve_targets(scenario: Scenario, robot: RobotModel | None = None) -> Reso
         goal_q = _solve_goal(ctx, robot, arm, scenario.goal[arm.name], goal_q)
     _check_followable(ctx, scenario, robot, goal_q, _goal_keys(scenario))
     return ResolvedTargets(start_q, goal_q, ())
+
+
+def check_clear(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm, ...], collision: CollisionModel,
+                targets: ResolvedTargets) -> None:
+    """Raise ScenarioError where a posture the scenario gives itself (the start, a waypoint, the
+    goal where every arm's goal is joints) puts a pair of the collision families closer than
+    ``limits.clearance_m`` (exact distances, the suspension arms at the IK of the gimbals)."""
+    postures: list[tuple[str, object, np.ndarray]] = [("start", dict(scenario.start), targets.start_q)]
+    if scenario.waypoints:
+        postures += [(f"waypoints[{i}]", list(w), q) for i, (w, q) in
+                     enumerate(zip(scenario.waypoints, list(targets.waypoints_q) + [targets.goal_q]))]
+    elif all(goal.position_m is None for goal in scenario.goal.values()):
+        postures.append(("goal", {arm: list(goal.joints_rad or ()) for arm, goal in scenario.goal.items()},
+                         targets.goal_q))
+    if not any(collision.families.values()):
+        return
+    scene = CollisionScene(robot, arms, scenario.rig_params(), collision)
+    clearance = scenario.limits.clearance_m
+    ctx = _context_of(scenario)
+    for key, value, q in postures:
+        gimbals = gimbal_positions(robot, robot.model.createData(), q)
+        sigma = np.hstack([arm.inverse_kinematics(gimbals[2 * i:2 * i + 2]) for i, arm in enumerate(arms)])
+        for family, (distances, labels) in scene.distances(q[None], sigma[None]).items():
+            if distances.size and float(distances.min()) < clearance:
+                j = int(np.argmin(distances[0]))
+                ctx.fail(key, value, f"this posture puts {labels[j]} {float(distances[0, j]):.4g} m apart "
+                         f"({family}): allowed only postures that keep every pair at least the clearance "
+                         f"limits.clearance_m = {clearance:g} m apart")
