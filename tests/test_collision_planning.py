@@ -21,7 +21,7 @@ from planner.ocp import OCP, ConstantAccelerationCollocation
 from planner.ocp.guess import GUESS_EXTRA_CLEARANCE_M, clear_goal, minimum_jerk
 from planner.pipeline import build_ocp, goal_of, make_setup, ocp_settings
 from planner.problem import load_scenario
-from planner.retime import run_retime
+from planner.retime import JointPath, PathKernel, PathModel, check_path
 
 FAMILIES = {Quantity.SELF_COLLISION: "self_collision", Quantity.WIRE_INTERFERENCE: "wire_interference",
             Quantity.SUSPENSION_COLLISION: "suspension_collision"}
@@ -120,16 +120,19 @@ def test_a_solve_started_inside_a_collision_returns_and_is_not_feasible_while_it
     assert not plan.feasible or all(reports[family].ok for family in FAMILIES.values())
 
 
-def test_the_retimer_refuses_a_path_through_a_collision(cross, tmp_path: Path):
-    arm = cross.robot.arm_q_indices
-    source = tmp_path / "crossing.toml"
-    waypoints = [[round(float(value), 6) for value in cross.targets.goal_q[arm]]]
-    source.write_text('description = "through the crossing"\nrobot = "dual-arm"\nbase = "free-floating"\n'
-                      f"waypoints = {waypoints}\n[start]\nleft = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]\n"
-                      "right = [0.0, -0.2, 1.0, 0.0, -0.8, 0.0]\n")
-    with pytest.raises(InputError, match=r"the path leaves \w*collision \[0.05, inf\] m at .* vs .* on the way to "
-                                         r"waypoints\[0\]"):
-        run_retime(source, tmp_path / "out", force=False)
+def test_the_retimer_refuses_a_path_through_a_collision(cross, monkeypatch):
+    """The path of dual-arm-cross planned without collision rows (its beams cross on the way):
+    the retimer's check along the path names the family, the pair and where."""
+    monkeypatch.setattr(planner.limits, "LIMITS", tuple(
+        dataclasses.replace(entry, stages=frozenset({Stage.VERIFY})) if entry.quantity in FAMILIES else entry
+        for entry in planner.limits.LIMITS))
+    crossing = build_ocp(cross).solve()
+    assert crossing.feasible
+    monkeypatch.undo()
+    model = PathModel(cross, JointPath.from_plan(crossing, cross.robot), PathKernel(cross))
+    with pytest.raises(InputError, match=r"the path leaves \w*collision \[0.05, inf\] m at .* vs .* at .* rad of "
+                                         r"the path's"):
+        check_path(model)
 
 
 @pytest.mark.parametrize("key, start_right, goal_right", [

@@ -1,6 +1,6 @@
 """The 3-D replay (studies.view): the page's content, its errors, the still, and the page itself in headless
-Chromium, driven over the DevTools protocol (``--remote-debugging-pipe``): it draws the robot where the robot is,
-moves it with the time, asks for nothing over the network, stays small and opens quickly.
+Chromium, driven over the DevTools protocol (``--remote-debugging-pipe``): it draws the collision model's shapes
+where the robot is, moves them with the time, asks for nothing over the network, stays small and opens quickly.
 
 The browser tests skip, saying why, where no Chromium is installed (Debian: ``apt-get install chromium``).
 """
@@ -16,20 +16,28 @@ from typing import Any
 
 import matplotlib.image
 import numpy as np
+import pinocchio as pin
 import pytest
 from view_browser import DevTools, Page
 
+from dynamics.collision import CollisionScene
+from dynamics.geometry import FAMILIES, Box, Capsule
+from dynamics.robot import dual_arm_urdf
 from planner.cli import main as spacebed
 from planner.errors import InputError
 from studies.view import snapshot, write_view
 from studies.view.__main__ import main as view_command
 from studies.view.page import dequantise, limit_lines, quantise
-from studies.view.scene import continuous_quaternions, sample_indices
+from studies.view.run import RunFolder, read_run
+from studies.view.scene import COLOURS, continuous_quaternions, sample_indices
 
 SIZE_LIMIT_BYTES = 5_000_000
 OPEN_LIMIT_S = 2.0
 ROBOT_PIXELS_MIN = 400
 """Orange (link) pixels the robot must cover in a 1200 x 800 view."""
+PLACE_TOL_M = 1e-3
+"""How near a drawn shape's place in W must be to the collision model's (the poses are quantised to 16 bits), m."""
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
 
 
 # --- run folders -------------------------------------------------------------------------------------------
@@ -56,12 +64,15 @@ def two_link_page(two_link: Path) -> Path:
     return write_view(two_link)
 
 
+@pytest.fixture(scope="module")
+def dual_arm_page(dual_arm: Path) -> Path:
+    return write_view(dual_arm)
+
+
 def _data(page: Path) -> dict[str, Any]:
     """The player data embedded in ``page``."""
-    text = page.read_text()
-    start = text.index('<script id="spacebed-data" type="application/json">') + len(
-        '<script id="spacebed-data" type="application/json">')
-    data: dict[str, Any] = json.loads(text[start:text.index("</script>", start)])
+    text = page.read_text().split('<script id="spacebed-data" type="application/json">', 1)[1]
+    data: dict[str, Any] = json.loads(text[:text.index("</script>")])
     return data
 
 
@@ -101,15 +112,99 @@ def test_the_wires_in_the_page_run_from_the_suspension_points_to_the_gimbals(two
 
 
 def test_the_page_holds_the_ground_robot_its_space_twin_and_the_rig(two_link_page: Path) -> None:
+    """The 2-link arm's URDF has no collision shapes: the robot is its kinematic chain (lines), the rig its beams."""
     data = _data(two_link_page)
-    names = [layer["name"] for layer in data["layers"]]
-    assert names == ["robot", "ghost", "rig"]
+    assert [layer["name"] for layer in data["layers"]] == ["robot", "ghost", "rig"]
     robot, ghost, rig = data["layers"]
-    assert len(robot["segments"]) == 2 and len(robot["segments"]) == len(ghost["segments"])
+    assert robot["capsules"] == [] and robot["boxes"] == [] and len(robot["lines"]) == 2 == len(ghost["lines"])
     assert ghost["opacity"] < 1.0 == robot["opacity"]
-    assert len(rig["boxes"]) == 5, "two beams, two carriages and a mast for the 2-link's one suspension arm"
+    assert len(rig["capsules"]) == 2 and rig["boxes"] == [], "the two beams of the 2-link's one suspension arm"
     assert data["ghostOffset"][0] < -1.0, "the space twin is drawn beside the robot"
     assert data["limits"][0]["name"] and data["status"] == "ok"
+    assert data["collisions"] == [], "one arm on one suspension arm: no pairs, no collision limits in the report"
+
+
+def _configuration(run: RunFolder) -> np.ndarray:
+    """The ground robot's configuration at the first sample as the view draws it (plan base, ground arm joints)."""
+    q = run.plan["q"][0].copy()
+    q[run.setup.robot.arm_q_indices] = run.verification["q_ground"][0]
+    return q
+
+
+def _solids(frames: list[pin.SE3], capsules: list[list[Any]], boxes: list[list[Any]]
+            ) -> list[tuple[str, object, np.ndarray]]:
+    """Solids as the page lists them, in ``frames``, as (body, radius or half extents, capsule ends (2, 3) or box
+    corners (8, 3) in W, m), by body, each body's capsules first."""
+    solids = [(c[9], c[7], np.array([frames[c[0]].act(np.array(end)) for end in (c[1:4], c[4:7])])) for c in capsules]
+    for b in boxes:
+        box = frames[b[0]] * pin.XYZQUATToSE3(np.array(b[1:8]))
+        solids.append((b[12], tuple(b[8:11]), np.array([box.act(c) for c in _CORNERS * b[8:11]])))
+    return sorted(solids, key=lambda solid: (solid[0], len(solid[2])))
+
+
+def _drawn(layer: dict[str, Any], k: int) -> list[tuple[str, object, np.ndarray]]:
+    """The layer's solids at sample ``k`` from the page's data, as :func:`_solids` gives them."""
+    frames = [pin.XYZQUATToSE3(np.append(p[:3], p[3:] / np.linalg.norm(p[3:]))) for p in dequantise(layer["poses"])[k]]
+    return _solids(frames, layer["capsules"], layer["boxes"])
+
+
+def _model_solids(run: RunFolder, q: np.ndarray) -> list[tuple[str, object, np.ndarray]]:
+    """The collision model's link shapes at ``q``, each in its body's frame, as :func:`_solids` gives them."""
+    robot, model = run.setup.robot, run.setup.collision
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    frames = [data.oMf[robot.frame_id(body.name)] for body in model.links]
+    capsules = [[i, *s.start_m, *s.end_m, s.radius_m, "", body.name]
+                for i, body in enumerate(model.links) for s in body.shapes if isinstance(s, Capsule)]
+    boxes = [[i, *s.centre_m, *pin.Quaternion(np.array(s.rotation)).coeffs(), *s.half_m, "", body.name]
+             for i, body in enumerate(model.links) for s in body.shapes if isinstance(s, Box)]
+    return _solids(frames, capsules, boxes)
+
+
+def test_the_page_draws_the_collision_model_and_its_distances(dual_arm: Path, dual_arm_page: Path) -> None:
+    """One solid per collision-model shape (links, base box, beams, wires) with the model's radius or half extents
+    (exactly) and in place at the first sample, the twin with the same; per collision family the model's pairs,
+    coal's distances of the ground robot as drawn (to the quantisation step) and the report's worst and its time."""
+    run, data = read_run(dual_arm), _data(dual_arm_page)
+    model, (robot, ghost, rig) = run.setup.collision, data["layers"]
+    drawn, expected = _drawn(robot, 0), _model_solids(run, _configuration(run))
+    assert [(body, size) for body, size, _ in drawn] == [(body, size) for body, size, _ in expected]
+    for (_, _, drawn_points), (_, _, model_points) in zip(drawn, expected, strict=True):
+        np.testing.assert_allclose(drawn_points, model_points, atol=PLACE_TOL_M)
+    assert len(robot["capsules"]) == 6 and len(robot["boxes"]) == 1
+    assert [c[7:] for c in ghost["capsules"]] == [[c[7], COLOURS["ghost"], c[9]] for c in robot["capsules"]]
+    assert [(c[9], c[7]) for c in rig["capsules"]] == [(beam.name, beam.radius_m) for beam in model.beams]
+    for capsule, beam in zip(rig["capsules"], model.beams, strict=True):
+        assert np.linalg.norm(np.subtract(capsule[4:7], capsule[1:4])) == pytest.approx(beam.length_m, rel=1e-12)
+    assert data["wires"]["radii"] == [wire.radius_m for wire in model.wires]
+    assert data["wires"]["bodies"] == [wire.name for wire in model.wires]
+    assert [family["family"] for family in data["collisions"]] == list(FAMILIES)
+    exact = CollisionScene(run.setup.robot, run.setup.arms, run.setup.rig, model).distances(
+        _configuration(run), run.plan["suspension_q"][:1])
+    for family in data["collisions"]:
+        name, values, limits = family["family"], dequantise(family["distances"]), run.report["limits"]
+        assert family["pairs"] == [[pair.first, pair.second] for pair in model.families[name]]
+        assert values.shape == (len(data["t"]), len(family["pairs"]))
+        np.testing.assert_allclose(values[0], exact[name][0][0], atol=family["distances"]["scale"] / 2 + 1e-9)
+        assert isinstance(limits, dict) and family["worst"]["where"] == limits[name]["where"]
+        assert family["worst"]["worst"] == limits[name]["worst"] and f"t = {family['worst']['t']:.3f} s" in \
+            limits[name]["where"]
+
+
+def test_a_user_urdf_s_collision_shapes_are_drawn_as_the_model_bounds_them(dual_arm: Path, tmp_path: Path) -> None:
+    """A box on left/link1 in the user's URDF: the collision model bounds it by a capsule; the page draws that."""
+    text = dual_arm_urdf()
+    start = text.index("<collision>", text.index('<link name="left/link1">'))
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(text[:start] + '<collision><geometry><box size="0.5 0.2 0.2"/></geometry></collision>'
+                    + text[text.index("<visual>", start):])
+    run_dir = _copy_run(dual_arm, tmp_path)
+    report = json.loads((run_dir / "report.json").read_text())
+    (run_dir / "report.json").write_text(json.dumps(report | {"scenario": report["scenario"] | {"robot": str(urdf)}}))
+    run, page = read_run(run_dir), write_view(run_dir)
+    drawn, expected = _drawn(_data(page)["layers"][0], 0), _model_solids(run, _configuration(run))
+    assert [(body, size) for body, size, _ in drawn] == [(body, size) for body, size, _ in expected]
+    assert [size for body, size, _ in drawn if body == "left/link1"] == [pytest.approx(np.hypot(0.1, 0.1))]
 
 
 def test_subsampling_keeps_first_and_last_sample(two_link: Path, tmp_path: Path) -> None:
@@ -188,8 +283,8 @@ def test_the_command_writes_the_page_or_exits_2(two_link: Path, tmp_path: Path, 
     assert "nowhere': not a folder" in capsys.readouterr().err
 
 
-def test_the_snapshot_shows_three_moments(two_link: Path, tmp_path: Path) -> None:
-    run = _copy_run(two_link, tmp_path)
+def test_the_snapshot_shows_three_moments(dual_arm: Path, tmp_path: Path) -> None:
+    run = _copy_run(dual_arm, tmp_path)
     path = snapshot(run)
     assert path == run / "figures" / "snapshot.png"
     image = matplotlib.image.imread(path)
@@ -243,8 +338,8 @@ def _robot_pixels(page: Page, image: np.ndarray) -> tuple[int, int]:
     return int(orange[top:bottom, left:right].sum()), int(orange.sum())
 
 
-def test_the_page_draws_the_robot_and_moves_it_with_the_time(browser: DevTools, two_link_page: Path) -> None:
-    with Page(browser, two_link_page.as_uri() + "#t=0.0") as page:
+def test_the_page_draws_the_robot_and_moves_it_with_the_time(browser: DevTools, dual_arm_page: Path) -> None:
+    with Page(browser, dual_arm_page.as_uri() + "#t=0.0") as page:
         assert page.evaluate("spacebedView.error") is None
         assert page.evaluate("spacebedView.time()") == 0.0
         start = page.screenshot()
@@ -262,6 +357,10 @@ def test_the_page_draws_the_robot_and_moves_it_with_the_time(browser: DevTools, 
         assert _robot_pixels(page, end)[0] >= ROBOT_PIXELS_MIN
         changed = np.abs(end[..., :3] - start[..., :3]).max(axis=2) > 0.15
         assert changed.sum() > 500, "the robot moved between the first and the last sample"
+        worst = [family["worst"]["t"] for family in _data(dual_arm_page)["collisions"]]
+        jumps = page.evaluate("[...document.querySelectorAll('#clearance button')].map(b => (b.click(), "
+                              "spacebedView.time()))")
+        assert jumps == pytest.approx(worst), "each collision family's go button jumps to its worst time"
         assert page.requests() == [] and page.problems() == []
 
 

@@ -1,10 +1,12 @@
 """See the test: a 3-D replay of a run, in the browser and as a still.
 
 :func:`write_view` writes ``RUN/view.html``: one self-contained page (no network request) that
-replays the ground simulation of the robot with its suspension arms and wires (coloured by
-tension about the nominal), the space simulation as a translucent twin beside it, a time slider,
-play/pause and speed, the time and the tightest limit of ``report.json``.  :func:`snapshot`
-writes ``RUN/figures/snapshot.png``: the same scene at the start, the middle and the end.
+replays the ground simulation of the robot with its suspension arms and wires, drawn as the
+collision model's shapes (the capsules and boxes the collision limits measure; the wires coloured
+by tension about the nominal), the space simulation as a translucent twin beside it, a time slider,
+play/pause and speed, the time, the tightest limit of ``report.json``, and per collision family the
+closest pair now and the report's worst.  :func:`snapshot` writes ``RUN/figures/snapshot.png``: the
+same solids at the start, the middle and the end.
 Both read a planning run or a retime output folder (``plan.npz``, ``verification.npz``,
 ``report.json``); bad input raises :class:`planner.errors.InputError`.
 Command line: ``python -m studies.view RUN_DIR [--out FILE.html]``.

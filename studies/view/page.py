@@ -15,7 +15,6 @@ import base64
 import html
 import importlib.util
 import json
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from dynamics.geometry import FAMILIES
 from studies.view.run import RunFolder
 from studies.view.scene import CAMERA_DIRECTION_W, Layer, Scene, scene_bounds
 
@@ -37,10 +37,9 @@ MESHCAT_LICENCES = Path("viewer", "dist", "main.min.js.THIRD_PARTY_LICENSES.json
 carries them."""
 
 INT16_MAX = 32767
-CAMERA_FIELD_OF_VIEW_RAD = math.radians(75.0)
-"""MeshCat's default vertical field of view."""
-CAMERA_FILL = 0.8
-"""Camera distance as a fraction of the one at which the scene's bounding sphere just fits the view."""
+CAMERA_MARGIN = 1.05
+"""Camera distance as a multiple of the least at which the scene's bounding box fits the view (the player
+fits it to the camera's field of view and the view's shape)."""
 
 _SCRIPT_END = re.compile(r"</(script)", re.IGNORECASE)
 _WHERE_TIME = re.compile(r"t = (-?[0-9.]+(?:[eE][-+]?[0-9]+)?) s")
@@ -75,13 +74,13 @@ def meshcat_file(relative: Path = MESHCAT_SCRIPT) -> Path:
 
 
 def _layer(layer: Layer) -> dict[str, object]:
+    shapes = layer.shapes
     return {
-        "name": layer.name, "opacity": layer.opacity,
+        "name": layer.name, "opacity": layer.opacity, "lineColour": layer.line_colour,
         "points": quantise(layer.points_m), "poses": quantise(layer.poses),
-        "segments": [[s.a, s.b, s.radius_m, s.colour] for s in layer.segments],
-        "spheres": [[s.point, s.radius_m, s.colour] for s in layer.spheres],
-        "boxes": [[-1 if b.pose is None else b.pose, *b.size_m, *b.centre_m, *b.rotation_xyzw, b.colour]
-                  for b in layer.boxes],
+        "lines": [list(line) for line in shapes.lines],
+        "capsules": [[c.pose, *c.start_m, *c.end_m, c.radius_m, c.colour, c.body] for c in shapes.capsules],
+        "boxes": [[b.pose, *b.centre_m, *b.rotation_xyzw, *b.half_m, b.colour, b.body] for b in shapes.boxes],
     }
 
 
@@ -122,32 +121,49 @@ def limit_lines(report: Mapping[str, object]) -> list[LimitLine]:
     return sorted(lines, key=lambda line: line.tightness)
 
 
-def _camera(scene: Scene) -> dict[str, list[float]]:
-    """A camera that sees the whole scene (all samples): target and position in W, m."""
+def _camera(scene: Scene) -> dict[str, object]:
+    """The box holding the whole scene (all samples: lowest and highest corner in W, m), which the player keeps
+    in view looking at its centre from the unit direction ``direction`` (W), :data:`CAMERA_MARGIN` away."""
     low, high = scene_bounds(scene)
-    centre, radius = (low + high) / 2.0, max(float(np.linalg.norm(high - low)) / 2.0, 0.5)
     direction = CAMERA_DIRECTION_W / np.linalg.norm(CAMERA_DIRECTION_W)
-    distance = CAMERA_FILL * radius / math.sin(CAMERA_FIELD_OF_VIEW_RAD / 2.0)
-    return {"target": centre.tolist(), "position": (centre + distance * direction).tolist()}
+    return {"low": low.tolist(), "high": high.tolist(), "direction": direction.tolist(), "margin": CAMERA_MARGIN}
+
+
+def _collisions(run: RunFolder, scene: Scene, lines: list[LimitLine]) -> list[dict[str, object]]:
+    """Per collision family with pairs or a line in the report: its pairs (first, second), their distances
+    (K, pairs) m in the scene, and the report's worst (its bound the clearance), or None."""
+    worst = {line.name: line for line in lines}
+    families: list[dict[str, object]] = []
+    for family in FAMILIES:
+        values, _ = scene.distances[family]
+        pairs = run.setup.collision.families[family]
+        if pairs or family in worst:
+            families.append({"family": family, "pairs": [[pair.first, pair.second] for pair in pairs],
+                             "distances": quantise(values),
+                             "worst": asdict(worst[family]) if family in worst else None})
+    return families
 
 
 def payload(run: RunFolder, scene: Scene) -> dict[str, object]:
     """The JSON the page's player reads (see :file:`player.js`)."""
     wires = scene.wires
     fidelity = run.report.get("fidelity")
+    limits = limit_lines(run.report)
     return {
         "title": run.name, "status": run.status,
         "message": str(run.report.get("message", "")),
         "t": [round(float(t), 6) for t in scene.t_s],
         "layers": [_layer(scene.robot), _layer(scene.ghost), _layer(scene.rig)],
         "ghostOffset": scene.ghost_offset_m.tolist(),
-        "wires": {"names": list(wires.names), "ends": quantise(np.concatenate([wires.top_m, wires.bottom_m], axis=1)),
+        "wires": {"names": list(wires.names), "bodies": list(wires.bodies), "radii": wires.radius_m.tolist(),
+                  "ends": quantise(np.concatenate([wires.top_m, wires.bottom_m], axis=1)),
                   "tension": quantise(wires.tension_N), "planned": quantise(wires.planned_N),
                   "nominal": wires.nominal_N.tolist(),
                   "span": wires.span_N},
         "jointError": quantise(scene.joint_error_rad),
         "camera": _camera(scene),
-        "limits": [asdict(line) for line in limit_lines(run.report)],
+        "limits": [asdict(line) for line in limits],
+        "collisions": _collisions(run, scene, limits),
         "fidelity": {str(k): float(v) for k, v in fidelity.items() if isinstance(v, int | float)}
         if isinstance(fidelity, dict) else {},
     }

@@ -1,11 +1,14 @@
 /* spacebed replay player: draws the scene in #spacebed-data with MeshCat's three.js and plays it.
  *
  * Data (written by studies/view/page.py): times t (K,) s; layers "robot" (the ground simulation),
- * "ghost" (the space simulation) and "rig" (the suspension arms), each with points (K, P, 3) and
- * poses (K, B, 7: position m, quaternion x y z w) in frame W, and the shapes hung on them; the wires'
- * ends (K, 2 nw, 3) and tensions (K, nw) N.  Arrays are int16 times a scale, base64.
- * Frame W is z up; MeshCat's scene root turns it into three.js's y up, and its camera lives in
- * three.js's world frame, where W (x, y, z) is (x, z, -y).
+ * "ghost" (the space simulation) and "rig" (the suspension arms), each with poses (K, B, 7: position m,
+ * quaternion x y z w) of the joints that carry its solids, points (K, P, 3) of its skeleton, in frame W,
+ * and its solids: the collision model's capsules [pose, start xyz, end xyz, radius, colour, body] and boxes
+ * [pose, centre xyz, quaternion xyzw, half extents xyz, colour, body] in the pose's frame (m), and the
+ * skeleton's lines [point, point]; the wires' ends (K, 2 nw, 3), radii (nw,) m and tensions (K, nw) N;
+ * per collision family its pairs, their distances (K, pairs) m and the report's worst.  Arrays are int16
+ * times a scale, base64.  Frame W is z up; MeshCat's scene root turns it into three.js's y up, and its
+ * camera lives in three.js's world frame, where W (x, y, z) is (x, z, -y).
  * URL fragment: #t=SECONDS (pause there), &speed=FACTOR, &play.  window.spacebedView is the handle
  * that tests use: ready, error, openMs (ms from the navigation to the first frame; playerStartMs: to this
  * script's start, after three.js), duration, time(), seek(t), play(), pause(), screenBox(name).
@@ -46,14 +49,50 @@
   const times = data.t;
   const frames = times.length;
   const duration = times[frames - 1] - times[0];
-  const unitCylinder = new THREE.CylinderGeometry(1, 1, 1, 20);
-  const unitSphere = new THREE.SphereGeometry(1, 20, 14);
-  const yAxis = new THREE.Vector3(0, 1, 0);
+  const unitCylinder = new THREE.CylinderGeometry(1, 1, 1, 24, 1, true);   // open: a capsule's spheres close it
+  const unitSphere = new THREE.SphereGeometry(1, 24, 16);
+  const yAxis = new THREE.Vector3(0, 1, 0), along = new THREE.Vector3();
 
   function material(colour, opacity) {
     return new THREE.MeshLambertMaterial({
       color: new THREE.Color(colour), transparent: opacity < 1, opacity: opacity, depthWrite: opacity >= 1,
     });
+  }
+  // A capsule of `radius` (m): a cylinder and a sphere at each end, placed by placeCapsule in its parent's frame.
+  function capsule(radius, paint) {
+    const c = { group: new THREE.Group(), radius, body: new THREE.Mesh(unitCylinder, paint),
+                start: new THREE.Mesh(unitSphere, paint), end: new THREE.Mesh(unitSphere, paint) };
+    c.start.scale.setScalar(radius);
+    c.end.scale.setScalar(radius);
+    c.group.add(c.body, c.start, c.end);
+    return c;
+  }
+  function placeCapsule(c, ax, ay, az, bx, by, bz) {
+    along.set(bx - ax, by - ay, bz - az);
+    const length = along.length();
+    c.body.position.set((ax + bx) / 2, (ay + by) / 2, (az + bz) / 2);
+    if (length > 1e-9) c.body.quaternion.setFromUnitVectors(yAxis, along.divideScalar(length));
+    c.body.scale.set(c.radius, Math.max(length, 1e-6), c.radius);
+    c.start.position.set(ax, ay, az);
+    c.end.position.set(bx, by, bz);
+  }
+  // Skeleton lines between pairs of points, placed each frame by placeLines from the points p (P, 3).
+  function skeleton(pairs, colour, opacity) {
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", new THREE.BufferAttribute(new Float32Array(6 * pairs.length), 3));
+    const lines = new THREE.LineSegments(geometry, new THREE.LineBasicMaterial({
+      color: new THREE.Color(colour), transparent: opacity < 1, opacity: opacity }));
+    lines.frustumCulled = false;
+    return lines;
+  }
+  function placeLines(lines, pairs, p) {
+    const at = lines.geometry.attributes.position;
+    pairs.forEach(([a, b], i) => {
+      at.setXYZ(2 * i, p[3 * a], p[3 * a + 1], p[3 * a + 2]);
+      at.setXYZ(2 * i + 1, p[3 * b], p[3 * b + 1], p[3 * b + 2]);
+    });
+    at.needsUpdate = true;
+    lines.geometry.computeBoundingBox();
   }
 
   // Sample blending: frame index i and fraction f with times[i] <= t <= times[i + 1].
@@ -70,15 +109,8 @@
     for (let k = 0; k < width; k++) out[k] = values[a + k] + f * (values[b + k] - values[a + k]);
     return out;
   }
-  function placeSegment(mesh, p, a, b, radius) {
-    const start = new THREE.Vector3(p[3 * a], p[3 * a + 1], p[3 * a + 2]);
-    const axis = new THREE.Vector3(p[3 * b], p[3 * b + 1], p[3 * b + 2]).sub(start);
-    const length = axis.length();
-    mesh.position.copy(start).addScaledVector(axis, 0.5);
-    if (length > 1e-9) mesh.quaternion.setFromUnitVectors(yAxis, axis.clone().divideScalar(length));
-    mesh.scale.set(radius, Math.max(length, 1e-6), radius);
-  }
 
+  const bodyMaterials = {};   // body name -> its materials in the robot and rig layers and the wires (highlighting)
   class LayerView {
     constructor(layer) {
       this.group = new THREE.Group();
@@ -89,33 +121,35 @@
       this.p = new Float32Array(3 * this.nPoints);
       this.q = new Float32Array(7 * this.nPoses);
       const materials = {};
-      const paint = (colour) => (materials[colour] = materials[colour] || material(colour, layer.opacity));
-      this.segments = layer.segments.map(([a, b, radius, colour]) => {
-        const mesh = new THREE.Mesh(unitCylinder, paint(colour));
-        this.group.add(mesh);
-        return { mesh, a, b, radius };
-      });
-      this.spheres = layer.spheres.map(([point, radius, colour]) => {
-        const mesh = new THREE.Mesh(unitSphere, paint(colour));
-        mesh.scale.setScalar(radius);
-        this.group.add(mesh);
-        return { mesh, point };
-      });
+      const paint = (body, colour) => {
+        if (!materials[body]) {
+          materials[body] = material(colour, layer.opacity);
+          if (layer.name !== "ghost") (bodyMaterials[body] = bodyMaterials[body] || []).push(materials[body]);
+        }
+        return materials[body];
+      };
       this.frames = [];
       for (let b = 0; b < this.nPoses; b++) { const g = new THREE.Group(); this.frames.push(g); this.group.add(g); }
-      for (const [pose, sx, sy, sz, cx, cy, cz, qx, qy, qz, qw, colour] of layer.boxes) {
-        const mesh = new THREE.Mesh(new THREE.BoxGeometry(sx, sy, sz), paint(colour));
+      for (const [pose, ax, ay, az, bx, by, bz, radius, colour, body] of layer.capsules) {
+        const c = capsule(radius, paint(body, colour));
+        placeCapsule(c, ax, ay, az, bx, by, bz);
+        this.frames[pose].add(c.group);
+      }
+      for (const [pose, cx, cy, cz, qx, qy, qz, qw, hx, hy, hz, colour, body] of layer.boxes) {
+        const mesh = new THREE.Mesh(new THREE.BoxGeometry(2 * hx, 2 * hy, 2 * hz), paint(body, colour));
         mesh.position.set(cx, cy, cz);
         mesh.quaternion.set(qx, qy, qz, qw);
-        (pose < 0 ? this.group : this.frames[pose]).add(mesh);
+        this.frames[pose].add(mesh);
       }
+      this.pairs = layer.lines;
+      this.lines = skeleton(this.pairs, layer.lineColour, layer.opacity);
+      this.group.add(this.lines);
       viewer.set_object(["spacebed", layer.name], this.group);
     }
     update() {
       const p = sample(this.points, 3 * this.nPoints, this.p);
       const q = sample(this.poses, 7 * this.nPoses, this.q);
-      for (const s of this.segments) placeSegment(s.mesh, p, s.a, s.b, s.radius);
-      for (const s of this.spheres) s.mesh.position.set(p[3 * s.point], p[3 * s.point + 1], p[3 * s.point + 2]);
+      placeLines(this.lines, this.pairs, p);
       this.frames.forEach((frame, b) => {
         frame.position.set(q[7 * b], q[7 * b + 1], q[7 * b + 2]);
         frame.quaternion.set(q[7 * b + 3], q[7 * b + 4], q[7 * b + 5], q[7 * b + 6]).normalize();
@@ -126,15 +160,23 @@
   const layers = {};
   for (const layer of data.layers) layers[layer.name] = new LayerView(layer);
 
-  // Wires: cylinders from suspension point k to gimbal k, coloured by the ground tension about the nominal.
+  // Wires: capsules of the wire radius from suspension point k to gimbal k, coloured by the ground tension
+  // about the nominal, each with a line along its axis so that a wire thinner than a pixel still shows.
   const wires = data.wires;
   const nw = wires.names.length;
   const wireEnds = decode(wires.ends), tension = decode(wires.tension), planned = decode(wires.planned);
   const wireGroup = new THREE.Group();
-  const wireMeshes = wires.names.map(() => {
-    const mesh = new THREE.Mesh(unitCylinder, material("#2fa84f", 1));
-    wireGroup.add(mesh);
-    return mesh;
+  const wirePairs = wires.names.map((_, k) => [k, nw + k]);
+  const wireAxes = skeleton(wirePairs, "#ffffff", 1);
+  wireAxes.material.vertexColors = true;
+  wireAxes.geometry.setAttribute("color", new THREE.BufferAttribute(new Float32Array(6 * nw), 3));
+  wireGroup.add(wireAxes);
+  const wireCapsules = wires.names.map((_, k) => {
+    const paint = material("#2fa84f", 1);
+    (bodyMaterials[wires.bodies[k]] = bodyMaterials[wires.bodies[k]] || []).push(paint);
+    const c = capsule(wires.radii[k], paint);
+    wireGroup.add(c.group);
+    return c;
   });
   viewer.set_object(["spacebed", "wires"], wireGroup);
   const cold = new THREE.Color("#2c6fdb"), nominal = new THREE.Color("#2fa84f"), hot = new THREE.Color("#d7301f");
@@ -147,6 +189,11 @@
 
   function text(id, content, cls) { const e = $(id); e.textContent = content; e.className = cls || ""; }
   const fmt = (x) => (Math.abs(x) >= 1e4 || (Math.abs(x) < 1e-3 && x !== 0) ? x.toExponential(3) : x.toPrecision(4));
+  function goButton(t) {
+    const go = document.createElement("button");
+    go.type = "button"; go.textContent = "go"; go.onclick = () => seek(t);
+    return go;
+  }
 
   // Static text: run, status, tightest limit, all limits, tension legend.
   text("title", "spacebed replay: " + data.title);
@@ -159,11 +206,7 @@
       " (bound " + fmt(worst.bound) + ", margin " + fmt(worst.margin) + ", " + status + ")" +
       (worst.where ? " at " + worst.where : "") + " ";
     $("worst").className = worst.ok ? "" : "bad";
-    if (worst.t !== null) {
-      const go = document.createElement("button");
-      go.type = "button"; go.textContent = "go"; go.onclick = () => seek(worst.t);
-      $("worst").appendChild(go);
-    }
+    if (worst.t !== null) $("worst").appendChild(goButton(worst.t));
   } else {
     text("worst", "no limits in report.json");
   }
@@ -173,6 +216,9 @@
                         limit.ok ? "ok" : "NO", limit.where]) row.insertCell().textContent = cell;
     if (!limit.ok) row.className = "bad";
   }
+  const robotLayer = data.layers.find((layer) => layer.name === "robot");
+  text("solids", "solids: the collision model the limits measure; lines: the kinematic chain" +
+       (robotLayer.capsules.length + robotLayer.boxes.length ? "" : " (this robot's URDF has no collision shapes)"));
   text("legend-low", fmt(-wires.span) + " N");
   text("legend-high", "+" + fmt(wires.span) + " N about nominal");
   const wireRows = wires.names.map(() => {
@@ -182,6 +228,35 @@
     $("wires").appendChild(row);
     return { box, label };
   });
+
+  // Collision families: the closest pair now (of the scene as drawn) and the report's worst, with a jump to it.
+  function line(cls, content) { const e = document.createElement("div"); e.className = cls; e.textContent = content; return e; }
+  const families = data.collisions.map((family) => {
+    const w = family.worst, current = line("pair", "");
+    $("clearance").append(line("family", family.family + (w ? " (clearance " + fmt(w.bound) + " m)" : "")), current);
+    if (w) {
+      const worstLine = line(w.ok ? "pair" : "pair bad", "worst " + fmt(w.worst) + " m: " + (w.where || "?") + " ");
+      if (w.t !== null) worstLine.appendChild(goButton(w.t));
+      $("clearance").append(worstLine);
+    }
+    const width = family.pairs.length;
+    return { pairs: family.pairs, current, width, values: decode(family.distances), now: new Float32Array(width),
+             bound: w ? w.bound : null };
+  });
+  if (!families.length) $("clearance").style.display = "none";
+  function showCollisions() {
+    for (const name in bodyMaterials) for (const m of bodyMaterials[name]) m.emissive.setRGB(0, 0, 0);
+    for (const f of families) {
+      if (!f.width) { f.current.textContent = "no pairs"; continue; }
+      sample(f.values, f.width, f.now);
+      let least = 0;
+      for (let k = 1; k < f.width; k++) if (f.now[k] < f.now[least]) least = k;
+      const [first, second] = f.pairs[least], close = f.bound !== null && f.now[least] < f.bound;
+      f.current.textContent = "now " + fmt(f.now[least]) + " m: " + first + " vs " + second;
+      f.current.className = close ? "pair bad" : "pair";
+      if (close) for (const name of [first, second]) for (const m of bodyMaterials[name] || []) m.emissive.setRGB(0.6, 0, 0);
+    }
+  }
 
   // The clock and playback.
   const slider = $("slider");
@@ -197,13 +272,20 @@
     sample(wireEnds, 6 * nw, ends);
     sample(tension, nw, now);
     sample(planned, nw, plannedNow);
+    const axisColours = wireAxes.geometry.attributes.color;
     for (let k = 0; k < nw; k++) {
-      placeSegment(wireMeshes[k], ends, k, nw + k, 0.006);
-      tensionColour(now[k], k, wireMeshes[k].material.color);
-      wireRows[k].box.style.background = "#" + wireMeshes[k].material.color.getHexString();
+      const a = 3 * k, b = 3 * (nw + k);
+      placeCapsule(wireCapsules[k], ends[a], ends[a + 1], ends[a + 2], ends[b], ends[b + 1], ends[b + 2]);
+      const colour = tensionColour(now[k], k, wireCapsules[k].body.material.color);
+      axisColours.setXYZ(2 * k, colour.r, colour.g, colour.b);
+      axisColours.setXYZ(2 * k + 1, colour.r, colour.g, colour.b);
+      wireRows[k].box.style.background = "#" + colour.getHexString();
       wireRows[k].label.textContent = wires.names[k] + ": " + now[k].toFixed(2) + " N (plan " +
         plannedNow[k].toFixed(2) + ", nominal " + wires.nominal[k].toFixed(2) + ")";
     }
+    axisColours.needsUpdate = true;
+    placeLines(wireAxes, wirePairs, ends);
+    showCollisions();
     sample(jointError, 1, errorNow);
     const run = data.fidelity.max_joint_error_space_vs_ground_rad;
     text("fidelity", "space vs ground now: " + fmt(errorNow[0]) + " rad (largest |q_space - q_ground| over the joints)" +
@@ -246,10 +328,21 @@
   });
   window.addEventListener("hashchange", fromFragment);
 
-  // Camera: W (x, y, z) is three.js (x, z, -y).
-  const c = data.camera;
-  viewer.camera.position.set(c.position[0], c.position[2], -c.position[1]);
-  viewer.controls.target.set(c.target[0], c.target[2], -c.target[1]);
+  // Camera: looking at the centre of the scene's box along -direction, just far enough for every corner to lie
+  // within both fields of view (times the margin); W (x, y, z) is three.js (x, z, -y).
+  const c = data.camera, pane = $("view-pane");
+  const tanHigh = Math.tan(THREE.MathUtils.degToRad(viewer.camera.fov) / 2);
+  const tanWide = tanHigh * pane.clientWidth / Math.max(pane.clientHeight, 1);
+  const w = (v) => new THREE.Vector3(v[0], v[2], -v[1]);
+  const target = w(c.low).add(w(c.high)).multiplyScalar(0.5), back = w(c.direction);
+  const right = new THREE.Vector3(0, 1, 0).cross(back).normalize(), up = back.clone().cross(right);
+  let distance = 0;
+  for (const x of [c.low[0], c.high[0]]) for (const y of [c.low[1], c.high[1]]) for (const z of [c.low[2], c.high[2]]) {
+    const p = w([x, y, z]).sub(target);
+    distance = Math.max(distance, p.dot(back) + Math.max(Math.abs(p.dot(right)) / tanWide, Math.abs(p.dot(up)) / tanHigh));
+  }
+  viewer.camera.position.copy(target).addScaledVector(back, c.margin * distance);
+  viewer.controls.target.copy(target);
   viewer.controls.update();
 
   // Where a layer ("robot", "ghost", "rig") or the wires ("wires") lie on the page: [left, top, right, bottom], CSS px.
