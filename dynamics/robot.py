@@ -264,7 +264,8 @@ def two_link_urdf(params: TwoLinkParams = TwoLinkParams()) -> str:
     """URDF text of the paper's fixed-base 2-link arm (Fig. 8) in the W x-z plane.
 
     Joints ``J1`` (at the shoulder) and ``J2`` turn about W +y; frames
-    ``gimbal_J2`` (wire 1, at joint 2) and ``gimbal_tip`` (wire 2), ``ee`` at the tip.
+    ``gimbal_J2`` (wire 1, at joint 2) and ``gimbal_tip`` (wire 2), ``ee`` at the tip; a capsule
+    of ``collision_radii_m`` around each link (collision and visual).
     """
     l1, l2 = params.link_lengths_m
     ml1, ml2 = params.link_masses_kg
@@ -273,13 +274,13 @@ def two_link_urdf(params: TwoLinkParams = TwoLinkParams()) -> str:
     link2 = _total([_point_mass(params.joint2_mass_kg, r, (0, 0, 0)), _rod_along_x(ml2, r, l2),
                     _point_mass(params.tip_mass_kg, r, (l2, 0, 0))])
     parts = [_link("base")]
-    for i, (joint, parent, child, xyz, inertia) in enumerate(
-            [("J1", "base", "link1", (0, 0, params.shoulder_height_m), link1),
-             ("J2", "link1", "link2", (l1, 0, 0), link2)]):
+    for i, (joint, parent, child, xyz, inertia, length) in enumerate(
+            [("J1", "base", "link1", (0, 0, params.shoulder_height_m), link1, l1),
+             ("J2", "link1", "link2", (l1, 0, 0), link2, l2)]):
         limit = (f'<limit lower="{params.position_lower_rad[i]:.17g}" '
                  f'upper="{params.position_upper_rad[i]:.17g}" effort="{params.torque_limits_Nm[i]:.17g}" '
                  f'velocity="{params.speed_limits_rad_s[i]:.17g}"/>')
-        parts.append(_link(child, inertia))
+        parts.append(_link(child, inertia, capsule_along_x(0.0, length, params.collision_radii_m[i])))
         parts.append(_joint(joint, "revolute", parent, child, xyz, "0 1 0", limit))
     for frame, xyz in (("gimbal_J2", (0, 0, 0)), ("gimbal_tip", (l2, 0, 0)), ("ee", (l2, 0, 0))):
         parts.append(_link(frame))

@@ -22,6 +22,7 @@ from view_browser import DevTools, Page
 
 from dynamics.collision import CollisionScene
 from dynamics.geometry import FAMILIES, Box, Capsule
+from dynamics.params import TwoLinkParams
 from dynamics.robot import dual_arm_urdf
 from planner.cli import main as spacebed
 from planner.errors import InputError
@@ -112,11 +113,13 @@ def test_the_wires_in_the_page_run_from_the_suspension_points_to_the_gimbals(two
 
 
 def test_the_page_holds_the_ground_robot_its_space_twin_and_the_rig(two_link_page: Path) -> None:
-    """The 2-link arm's URDF has no collision shapes: the robot is its kinematic chain (lines), the rig its beams."""
+    """The 2-link arm: a capsule of its collision radius around each link, the rig its beams."""
     data = _data(two_link_page)
     assert [layer["name"] for layer in data["layers"]] == ["robot", "ghost", "rig"]
     robot, ghost, rig = data["layers"]
-    assert robot["capsules"] == [] and robot["boxes"] == [] and len(robot["lines"]) == 2 == len(ghost["lines"])
+    radii = TwoLinkParams().collision_radii_m
+    assert sorted(capsule[7] for capsule in robot["capsules"]) == sorted(radii) and robot["boxes"] == []
+    assert len(ghost["capsules"]) == len(radii)
     assert ghost["opacity"] < 1.0 == robot["opacity"]
     assert len(rig["capsules"]) == 2 and rig["boxes"] == [], "the two beams of the 2-link's one suspension arm"
     assert data["ghostOffset"][0] < -1.0, "the space twin is drawn beside the robot"

@@ -178,6 +178,8 @@ class TwoLinkParams:
     - torque_limits_Nm, speed_limits_rad_s: joint 1 and 2 limits; assumed.
     - shoulder_height_m: height of joint 1 above the floor in m; assumed.
     - link_radius_m: rod radius for the link inertias in m; assumed.
+    - collision_radii_m: radius in m of the capsule around links 1 and 2 (collision and
+      visual geometry of the URDF); assumed.
     """
 
     link_lengths_m: tuple[float, ...] = (0.68, 0.72)
@@ -190,15 +192,16 @@ class TwoLinkParams:
     position_upper_rad: tuple[float, ...] = (1.57, 2.6)
     shoulder_height_m: float = 1.0
     link_radius_m: float = 0.04
+    collision_radii_m: tuple[float, ...] = (0.05, 0.05)
 
     def __post_init__(self) -> None:
         for name in ("link_lengths_m", "link_masses_kg", "torque_limits_Nm", "speed_limits_rad_s",
-                     "position_lower_rad", "position_upper_rad"):
+                     "position_lower_rad", "position_upper_rad", "collision_radii_m"):
             as_float_tuples(self, name)
             check_length(self, name, 2)
         check_finite(self)
         check_positive(self, "link_lengths_m", "link_masses_kg", "torque_limits_Nm",
-                        "speed_limits_rad_s", "shoulder_height_m", "link_radius_m")
+                        "speed_limits_rad_s", "shoulder_height_m", "link_radius_m", "collision_radii_m")
         check_non_negative(self, "joint2_mass_kg", "tip_mass_kg")
         check_below(self, "position_lower_rad", "position_upper_rad")
 
