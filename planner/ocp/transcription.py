@@ -129,7 +129,7 @@ class ConstantAccelerationCollocation:
         misses at the knots: where a solve must start outside non-convex rows."""
         held = {quantity for kernel in self.kernels.row_kernels for quantity in kernel.rows
                 if quantity.order == 0 and quantity in self.screen}
-        return violated(self._values(x), self._bounds) & held
+        return violated(self._values(x), self._bounds) & held if held else frozenset()
 
     def _values(self, x: np.ndarray) -> dict[Quantity, np.ndarray]:
         """Every limited quantity at ``x``, (samples, columns)."""
