@@ -40,6 +40,9 @@ RESTARTS = 8
 SOLVER_TOLERANCE = 1e-12
 """ftol, xtol and gtol of least_squares."""
 
+TINY_ANGLE_RAD = 1e-12
+"""Joint angles below this (rad) start a least-squares stage at 0 (see :func:`_stage`)."""
+
 MAX_EVALUATIONS = 200
 """Residual evaluations allowed per least-squares stage."""
 
@@ -124,6 +127,9 @@ def _stage(problem: _Problem, x0: np.ndarray, weight: float) -> np.ndarray:
 
     fun, jac = ((residual, jacobian) if weight > 0.0
                 else (problem.position_error, problem.position_jacobian))
+    # least_squares sizes its first trust region by |x0|: joints of 1e-100 rad made it 1e-100 wide
+    # and overflowed its step computation; below TINY_ANGLE_RAD an angle starts at 0
+    x0 = np.where(np.abs(x0) < TINY_ANGLE_RAD, 0.0, x0)
     solution = least_squares(fun, x0, jac=jac, bounds=(problem.lower, problem.upper), method="trf",
                              ftol=SOLVER_TOLERANCE, xtol=SOLVER_TOLERANCE, gtol=SOLVER_TOLERANCE,
                              max_nfev=MAX_EVALUATIONS)

@@ -196,6 +196,13 @@ def test_any_set_string_loads_or_is_a_scenario_error(data: st.DataObject, name: 
     loads_or_refuses(name, data.draw(st.lists(set_strings(name), min_size=1, max_size=3), label="overrides"))
 
 
+@pytest.mark.parametrize("angle", [1.7137427944659648e-103, 5e-324, 1e-13])
+def test_a_start_of_a_tiny_angle_loads(angle: float) -> None:
+    """Found by the property above: joints of 1e-103 rad made the IK's first trust region as small and
+    overflowed SciPy's step (a RuntimeWarning, an error under the properties' warning filter)."""
+    loads_or_refuses("dual-arm-reach", [f"start.right=[0.0, 0.0, 0.0, 0.0, {angle!r}, 0.0]"])
+
+
 RESOLVED = {name: load_scenario(name).to_dict() for name in BUILTINS}
 RESOLVED_CASES = [(name, path) for name, content in RESOLVED.items() for path in key_paths(content)
                   + [("name",), ("source",), ("overrides",), ("overrides", 0)]]
