@@ -16,6 +16,7 @@ from sweep_helpers import GOALS, TWO_LINK, VERIFY, rows_by_task, write_sweep
 from dynamics.params import TensionLoopParams
 from dynamics.simulate import TensionLoops
 from planner.errors import ScenarioError
+from planner.knots import CANDIDATES
 from planner.pipeline import make_setup
 from planner.problem import RigUncertainty, load_scenario
 from planner.setup import Setup
@@ -179,6 +180,9 @@ def test_a_replay_on_the_model_rig_reproduces_the_verification_and_a_worse_rig_i
     overrides = ("goal.arm.joints=[-0.32, 0.78]", "rig.per_wire.gimbal_J2.pulley_friction_N=3.0")
     reference = work.reference_task("two-link-point-to-point", overrides)
     assert isinstance(reference, Reference) and reference.result.status == "ok"
+    assert reference.result.values["knots"] == load_scenario("two-link-point-to-point").knots
+    chosen = work.reference_task("two-link-point-to-point", (*overrides, "knots=auto"))
+    assert isinstance(chosen, Reference) and chosen.result.values["knots"] in CANDIDATES
     assert set(FIDELITY_KEYS) == {key[len("fidelity."):] for key in reference.result.values
                                   if key.startswith("fidelity.")}
     payload = __import__("pickle").dumps(reference)

@@ -4,7 +4,8 @@ Columns (:func:`columns`): ``task``, ``case``, ``draw``; each swept scenario key
 literal it took); ``truth.KEY`` per drawn rig parameter (its value); ``status`` (``ok``,
 ``infeasible``: the plan cannot meet its limits, ``failed``: a check by simulation failed,
 ``error``: the task raised, ``timeout``, ``crashed``: its process died twice), ``message``;
-``solver``, ``iterations``, ``rounds`` (certification re-solves), ``attempts``;
+``solver``, ``knots`` (the plan's grid: the scenario's, or the one ``knots = "auto"`` chose),
+``iterations``, ``rounds`` (certification re-solves), ``attempts``;
 ``build_time_s``, ``solve_time_s``, ``verify_time_s``, ``task_time_s`` (s); ``binding`` and
 ``violated`` (limit names, ``;``-separated); ``margin.NAME`` per named limit (its smallest
 margin over the task's checks, in the limit's unit; negative: violated); ``fidelity.KEY``
@@ -54,7 +55,7 @@ PERCENTILES = (5, 50, 95)
 def columns(spec: SweepSpec) -> list[str]:
     """The results columns of ``spec``, in order."""
     return ["task", "case", "draw", *spec.swept_keys, *truth_columns(spec.truth), "status", "message", "solver",
-            "iterations", "rounds", "attempts", *TIME_COLUMNS, "binding", "violated",
+            "knots", "iterations", "rounds", "attempts", *TIME_COLUMNS, "binding", "violated",
             *[f"margin.{entry.name}" for entry in LIMITS], *[f"fidelity.{key}" for key in FIDELITY_KEYS],
             *(TRUTH_RESULTS if spec.truth else ())]
 

@@ -93,7 +93,8 @@ def _solve(setup: Setup, verify: bool) -> tuple[TaskResult, Certified | None]:
     else:
         ocp = build_ocp(setup)
         plan = ocp.solve()
-    values: dict[str, Cell] = {"solver": plan.solver.name, "iterations": plan.solver.iterations, "rounds": 0,
+    values: dict[str, Cell] = {"solver": plan.solver.name, "knots": int(plan.a_arm.shape[0]),
+                               "iterations": plan.solver.iterations, "rounds": 0,
                                "build_time_s": plan.solver.build_time_s, "solve_time_s": plan.solver.solve_time_s}
     if not verify or not plan.feasible:
         return TaskResult(plan.status.value, _line(plan.message), {**values, **_limit_columns(plan.limits)}), None
