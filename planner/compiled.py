@@ -80,24 +80,30 @@ def recipe_key(parts: Sequence[object], modules: Sequence[str]) -> str:
 
 
 def recipe_functions(name: str, parts: Sequence[object], modules: Sequence[str],
-                     build: Callable[[], list[ca.Function]]) -> dict[str, ca.Function]:
-    """The functions ``build`` makes, each :func:`compiled` (itself where gcc is missing or
-    fails), by name; found by the recipe ``name`` of ``parts`` and ``modules``
-    (:func:`recipe_key`) without calling ``build`` where the kernel cache has them."""
+                     build: Callable[[], list[ca.Function]], with_jacobian: bool = False,
+                     reverse: bool = False) -> dict[str, ca.Function]:
+    """The functions ``build`` makes, each :func:`compiled` with ``with_jacobian`` and ``reverse``
+    (itself, and its :func:`reverse_sweep`, where gcc is missing or fails), by name; found by the
+    recipe ``name`` of ``parts`` and ``modules`` (:func:`recipe_key`) without calling ``build``
+    where the kernel cache has them."""
     key = recipe_key(parts, modules)
     found = read_recipe(name, key)
     if found is not None:
         return {function: load(path, [function])[function] for function, path in found["libraries"].items()}
     functions: dict[str, ca.Function] = {}
     libraries: dict[str, pathlib.Path] = {}
+    complete = True
     for fun in build():
         try:
-            library = compiled(fun)
+            library = compiled(fun, with_jacobian=with_jacobian, reverse=reverse)
         except CompileError:
+            complete = False
             functions[fun.name()] = fun
+            if reverse:
+                functions[f"{fun.name()}_vjp"] = reverse_sweep(fun)
             continue
         functions.update(library.functions)
-        libraries[fun.name()] = library.path
-    if len(libraries) == len(functions):
+        libraries.update({member: library.path for member in library.functions})
+    if complete:
         write_recipe(name, key, libraries, {})
     return functions

@@ -33,9 +33,8 @@ import pinocchio as pin
 
 from dynamics.collision import CollisionScene
 from dynamics.errors import SuspensionReachError
-from dynamics.geometry import FAMILIES
 from dynamics.simulate import TorqueSeries, simulate_space
-from planner.limits import Quantity, Stage, limits_for
+from planner.limits import COLLISION_QUANTITIES, Quantity, Stage, limits_for
 from planner.ocp import OCP
 from planner.pipeline import build_ocp, goal_of, ocp_settings
 from planner.plan import LimitReport, Plan, worst_of
@@ -117,10 +116,10 @@ def _fine_values(setup: Setup, plan: Plan) -> tuple[dict[Quantity, np.ndarray], 
         Quantity.SUSPENSION_ACCELERATION: schedule.suspension_a, Quantity.SUSPENSION_EFFORT: schedule.suspension_force,
         Quantity.GIMBAL_HEIGHT: schedule.gimbal_xyz[:, :, 2], Quantity.WIRE_INCLINATION: schedule.wire_inclination,
         Quantity.WIRE_TENSION: schedule.wire_tension}
-    if any(entry.quantity.key in FAMILIES for entry in limits_for(Stage.PLAN, setup)):
+    if any(entry.quantity in COLLISION_QUANTITIES for entry in limits_for(Stage.PLAN, setup)):
         distances = CollisionScene(robot, setup.arms, setup.rig, setup.collision).distances(planned.q,
                                                                                             schedule.suspension_q)
-        values.update({quantity: distances[quantity.key][0] for quantity in Quantity if quantity.key in FAMILIES})
+        values.update({quantity: distances[quantity.key][0] for quantity in COLLISION_QUANTITIES})
     goal = goal_of(setup, plan.a_arm.shape[0])
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, space.q[-1])

@@ -31,8 +31,8 @@ import numpy as np
 
 from planner.setup import Setup
 
-__all__ = ["LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "limit", "limits_for", "rig_torque_bound",
-           "speed_bound", "torque_bound"]
+__all__ = ["COLLISION_QUANTITIES", "LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "limit", "limits_for",
+           "rig_torque_bound", "speed_bound", "torque_bound"]
 
 
 class Quantity(enum.Enum):
@@ -64,6 +64,10 @@ class Quantity(enum.Enum):
     @property
     def order(self) -> int:
         return int(self.value[1])
+
+
+COLLISION_QUANTITIES = (Quantity.SELF_COLLISION, Quantity.WIRE_INTERFERENCE, Quantity.SUSPENSION_COLLISION)
+"""The collision families' quantities; each one's key is its family's name in :mod:`dynamics.geometry`."""
 
 
 class Stage(enum.Enum):

@@ -28,7 +28,7 @@ from dynamics.outcome import Outcome, Status
 from dynamics.simulate import GroundResult, RigValues, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from dynamics.simulate.inputs import TorqueCallable
 from planner.compensation import rig_feedforward
-from planner.limits import Quantity, Stage, limits_for
+from planner.limits import COLLISION_QUANTITIES, Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
 from planner.setup import FINE_STEP_S, Setup, fine_times
@@ -129,16 +129,14 @@ def _collision_observations(setup: Setup, planned: Samples, fine: RigSchedule,
                             ground: GroundResult) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
     """The exact distances (coal) of each collision family along the plan (its rig schedule's
     suspension arms) and along the ground run, (2K, pairs) m, where the robot has pairs."""
-    quantities = {"self_collision": Quantity.SELF_COLLISION, "wire_interference": Quantity.WIRE_INTERFERENCE,
-                  "suspension_collision": Quantity.SUSPENSION_COLLISION}
-    if not any(setup.collision.labels(family) for family in quantities):
+    if not any(setup.collision.labels(quantity.key) for quantity in COLLISION_QUANTITIES):
         return {}
     scene = CollisionScene(setup.robot, setup.arms, setup.rig, setup.collision)
     along_plan = scene.distances(planned.q, fine.suspension_q)
     on_ground = scene.distances(ground.q, ground.suspension_q)
     times = np.concatenate([fine.t, ground.t])
-    return {quantity: (np.vstack([along_plan[family][0], on_ground[family][0]]), times)
-            for family, quantity in quantities.items()}
+    return {quantity: (np.vstack([along_plan[quantity.key][0], on_ground[quantity.key][0]]), times)
+            for quantity in COLLISION_QUANTITIES}
 
 
 def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule,

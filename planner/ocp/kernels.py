@@ -41,9 +41,8 @@ from dynamics.errors import CompileError
 from dynamics.rig_symbolic import rig_kinematics, zero_momentum_dynamics
 from dynamics.symbolic import SymbolicModel
 from planner.compiled import compiled, load, read_recipe, recipe_key, reverse_sweep, write_recipe
-from planner.limits import Limit, Quantity
+from planner.limits import COLLISION_QUANTITIES, Limit, Quantity
 from planner.ocp.row_kernels import (
-    COLLISION_QUANTITIES,
     RowKernel,
     collision_function,
     collision_recipe_parts,

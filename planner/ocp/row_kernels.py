@@ -27,17 +27,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from dynamics.collision import collision_distances_symbolic
-from dynamics.errors import CompileError
 from dynamics.symbolic import SymbolicModel
-from planner.compiled import compiled, load, read_recipe, reverse_sweep, write_recipe
+from planner.compiled import recipe_functions, reverse_sweep
 from planner.limits import Quantity
 from planner.setup import Setup
 
-__all__ = ["COLLISION_QUANTITIES", "RowKernel", "collision_function", "collision_recipe_parts",
+__all__ = ["RowKernel", "collision_function", "collision_recipe_parts",
            "lazy_collision_derivatives"]
-
-COLLISION_QUANTITIES = (Quantity.SELF_COLLISION, Quantity.WIRE_INTERFERENCE, Quantity.SUSPENSION_COLLISION)
-"""The quantities of the collision kernel, in its row order; each quantity's key names its family."""
 
 Derivatives = tuple[ca.Function, ca.Function]
 """``(f, f_vjp)``: the kernel's function with its Jacobian in its library, ``f_vjp(z, r, μ) = (∂f/∂z)ᵀμ``."""
@@ -96,18 +92,11 @@ def lazy_collision_derivatives(setup: Setup, sym: Callable[[], SymbolicModel], q
     cache has them, else generated from the twin and compiled (once), or the SX functions
     themselves without a compiler."""
     def derive() -> Derivatives:
-        found = read_recipe(DERIVATIVES_NAME, recipe) if recipe and compile_kernels else None
-        if found is not None:
-            functions = {name: load(path, [name])[name] for name, path in found["libraries"].items()}
-            return functions[DERIVATIVES_NAME], functions[f"{DERIVATIVES_NAME}_vjp"]
-        fun = collision_function(setup, sym(), quantities, n_parameters, DERIVATIVES_NAME)
+        def build() -> list[ca.Function]:
+            return [collision_function(setup, sym(), quantities, n_parameters, DERIVATIVES_NAME)]
         if compile_kernels:
-            try:
-                library = compiled(fun, with_jacobian=True, reverse=True)
-            except CompileError:
-                return fun, reverse_sweep(fun)
-            if recipe:
-                write_recipe(DERIVATIVES_NAME, recipe, {name: library.path for name in library.functions}, {})
-            return library.functions[DERIVATIVES_NAME], library.functions[f"{DERIVATIVES_NAME}_vjp"]
+            functions = recipe_functions(DERIVATIVES_NAME, [recipe], (), build, with_jacobian=True, reverse=True)
+            return functions[DERIVATIVES_NAME], functions[f"{DERIVATIVES_NAME}_vjp"]
+        fun = build()[0]
         return fun, reverse_sweep(fun)
     return derive

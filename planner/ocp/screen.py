@@ -20,8 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.limits import Quantity
-from planner.ocp.row_kernels import COLLISION_QUANTITIES
+from planner.limits import COLLISION_QUANTITIES, Quantity
 
 __all__ = ["ALWAYS_SCREENED", "SCREEN_MARGIN", "initial_screen", "violated"]
 

@@ -94,6 +94,20 @@ def override_key(text: str) -> list[str]:
     return parts
 
 
+def override_list(ctx: Context, key: str, value: object,
+                  allowed: str = "a list of KEY=VALUE strings") -> tuple[str, ...]:
+    """``value`` as ``--set`` strings, each naming a scenario key; else ``ctx.fail`` naming ``key``
+    (``key[i]`` for a bad item) and ``allowed``."""
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        ctx.fail(key, value, f"wrong type: allowed {allowed}")
+    for i, text in enumerate(value):
+        try:
+            override_key(text)
+        except ScenarioError as error:
+            ctx.fail(f"{key}[{i}]", text, error.allowed)
+    return tuple(value)
+
+
 def override_keys(overrides: Sequence[str]) -> tuple[str, ...]:
     """The dotted keys the overrides set, in order."""
     return tuple(".".join(override_key(text)) for text in overrides)
@@ -176,13 +190,6 @@ def scenario_from_resolved(resolved: object, file: str) -> Scenario:
     source = resolved.get("source")
     if source is not None:
         source = path_text(ctx, "source", source, "allowed the path of the scenario's TOML file, or null")
-    overrides = resolved.get("overrides", [])
-    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        ctx.fail("overrides", overrides, "wrong type: allowed a list of KEY=VALUE strings")
-    for i, text in enumerate(overrides):
-        try:
-            override_key(text)
-        except ScenarioError as error:
-            ctx.fail(f"overrides[{i}]", text, error.allowed)
+    overrides = override_list(ctx, "overrides", resolved.get("overrides", []))
     raw = {key: value for key, value in resolved.items() if key not in RESOLVED_ONLY_KEYS}
-    return build_scenario(raw, ctx, name, None if source is None else Path(source), tuple(overrides))
+    return build_scenario(raw, ctx, name, None if source is None else Path(source), overrides)

@@ -22,7 +22,7 @@ import numpy as np
 
 from dynamics.collision import CollisionScene
 from dynamics.tension_response import predicted_tension
-from planner.limits import Quantity
+from planner.limits import COLLISION_QUANTITIES, Quantity
 from planner.retime.model import PathCoefficients, Rows
 from planner.setup import Setup
 
@@ -188,8 +188,7 @@ ALONG_PATH: dict[Quantity, PathQuantity] = {
     Quantity.ARM_POSITION: PathQuantity(lambda setup, q, rest: q[:, setup.robot.arm_q_indices]),
     Quantity.SUSPENSION_POSITION: PathQuantity(_suspension_joints),
     Quantity.GIMBAL_HEIGHT: PathQuantity(lambda setup, q, rest: rest["g"][:, :, 2]),
-    **{quantity: PathQuantity(_distances(quantity.key)) for quantity in (
-        Quantity.SELF_COLLISION, Quantity.WIRE_INTERFERENCE, Quantity.SUSPENSION_COLLISION)},
+    **{quantity: PathQuantity(_distances(quantity.key)) for quantity in COLLISION_QUANTITIES},
 }
 """The order-0 quantities."""
 

@@ -20,7 +20,7 @@ from typing import Any
 from dynamics.params import RigParams
 from planner.errors import ScenarioError
 from planner.problem import BUILTIN_DIR, builtin_scenarios, load_scenario
-from planner.problem.read import override_key, read_toml
+from planner.problem.read import override_key, override_list, read_toml
 from planner.problem.validate import MISSING, Context, Range, choice, integer, line, number, table
 from planner.sweep.truth import DECLARED, MODES, RENAMED, TRUTH_KEYS, TruthRange, with_offset
 
@@ -149,14 +149,7 @@ def _scenario_key(ctx: Context, label: str, key: str) -> None:
 
 
 def _fixed(ctx: Context, value: object) -> tuple[str, ...]:
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        ctx.fail("set", value, "wrong type: allowed a list of KEY=VALUE strings (scenario overrides)")
-    for i, text in enumerate(value):
-        try:
-            override_key(text)
-        except ScenarioError as error:
-            ctx.fail(f"set[{i}]", text, error.allowed)
-    return tuple(value)
+    return override_list(ctx, "set", value, "a list of KEY=VALUE strings (scenario overrides)")
 
 
 def _swept(ctx: Context, section: str, value: object) -> tuple[Swept, ...]:
