@@ -198,12 +198,12 @@ class CollisionScene:
         """Centres (K, nw, 3) m, rotations (K, nw, 3, 3) taking +z along each wire, and half
         lengths (K, nw) m of the wires, gimbal to suspension point, at the scene configurations x."""
         model, data = self.combined, self.combined.createData()
-        ends = np.empty((len(x), len(self._ends), 2, 3))
-        for k, xk in enumerate(x):
-            pin.framesForwardKinematics(model, data, xk)
-            for w, frames in enumerate(self._ends):
-                for e, frame in enumerate(frames):
-                    ends[k, w, e] = data.oMf[frame].translation
+        frames = [frame for pair in self._ends for frame in pair]
+        rows = []
+        for xk in x:   # the joints' placements and only the wire ends' frames: half the time of all frames
+            pin.forwardKinematics(model, data, xk)
+            rows.append([pin.updateFramePlacement(model, data, frame).translation for frame in frames])
+        ends = np.array(rows).reshape(len(x), len(self._ends), 2, 3)
         span = ends[:, :, 1] - ends[:, :, 0]
         length = np.linalg.norm(span, axis=-1)
         rotations = _z_onto((span / np.maximum(length, 1e-12)[..., None]).reshape(-1, 3))

@@ -1,5 +1,5 @@
 """``python -m planner`` runs the ``spacebed`` command."""
 
-from planner.cli import main
+from planner.cli import run
 
-raise SystemExit(main())
+run()

@@ -1,50 +1,55 @@
 """Arm inverse kinematics for end-effector position targets.
 
 The IK moves only the named arm joints (the base and the other arm keep their
-values of ``q_start``) and keeps them inside the model's joint ranges.  It solves
-two bounded nonlinear least-squares problems (``scipy.optimize.least_squares``,
-trust-region reflective, analytic Jacobian):
+values of ``q_start``) and keeps them inside the model's joint ranges.  Each
+attempt solves two small nonlinear programs with CasADi's IPOPT on the symbolic
+forward kinematics (``dynamics.symbolic``; exact derivatives, built once per arm
+and process, nothing compiled):
 
-1. ``min |p_ee(q) - target|² + w²·|q_arm - q_arm_start|²`` with a small weight
-   ``w = REGULARISATION`` (m/rad), which picks, among the many joint solutions
-   of a redundant arm, the one nearest the start;
-2. ``min |p_ee(q) - target|²`` from that solution, which removes the small
-   position bias of the regularisation and stays next to it.
+1. approach: ``min ½|p_ee(q) - target|² + ½w²·|q_arm - q_arm_start|²`` with a small
+   weight ``w = REGULARISATION`` (m/rad), which brings the end effector to the target
+   from wherever the attempt starts;
+2. nearest: ``min ½|q_arm - q_arm_start|²`` subject to ``p_ee(q) = target``, from the
+   approach's solution: among the many joint solutions of a redundant arm, the one
+   nearest the start (locally); for an arm of at most 3 joints, which has no such
+   choice, ``min ½|p_ee(q) - target|²``, which removes the approach's small position
+   bias.  Where it does not converge (an unreachable target), the approach's
+   solution stands.
 
-If that does not reach the target, the two stages are repeated from a few
-seeded random configurations inside the joint ranges and the solution nearest
-the start among those that reach it is kept.  Positions are in the world frame
-W in m, angles in rad.
+If that does not reach the target, the attempt is repeated from a few seeded random
+configurations inside the joint ranges and the solution nearest the start among
+those that reach it is kept.  Positions are in the world frame W in m, angles in rad.
+(CasADi rather than ``scipy.optimize.least_squares``: importing ``scipy.optimize``
+cost 0.5 s of every ``spacebed plan``.)
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import least_squares
 
 from dynamics.robot import RobotModel
+from dynamics.symbolic import SymbolicModel
 
 POSITION_TOLERANCE_M = 1e-4
 """Largest end-effector position residual in m for which the IK counts as a success."""
 
 REGULARISATION = 1e-3
-"""Weight w (m/rad) of the pull towards the start joints in the first stage."""
+"""Weight w (m/rad) of the pull towards the start joints in the approach stage."""
 
 RESTARTS = 8
 """Random restarts tried when the solve from the start misses the target."""
 
-SOLVER_TOLERANCE = 1e-12
-"""ftol, xtol and gtol of least_squares."""
-
-TINY_ANGLE_RAD = 1e-12
-"""Joint angles below this (rad) start a least-squares stage at 0 (see :func:`_stage`)."""
-
-MAX_EVALUATIONS = 200
-"""Residual evaluations allowed per least-squares stage."""
+SOLVER_OPTIONS: dict[str, Any] = {
+    "print_time": False, "error_on_fail": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+    "ipopt.tol": 1e-12, "ipopt.max_iter": 200, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
+"""IPOPT's options for both stages (quiet; tolerance on the scaled KKT error; a start on the
+bounds moved inwards by at most 1e-8 rad)."""
 
 FALLBACK_HALF_RANGE_RAD = np.pi
 """Half range in rad of random restarts for a joint without finite limits."""
@@ -65,18 +70,53 @@ class IKResult:
 
 
 @dataclass(frozen=True)
+class _ArmSolver:
+    """IPOPT over one arm's joints x (rad) with parameters (q_start [nq], target [3] m,
+    x_start [n] rad, position weight, regularisation weight²); constraint p_ee(q) - target (m)."""
+
+    model: pin.Model
+    frame: str
+    joints: tuple[str, ...]
+    solver: ca.Function
+
+
+_SOLVERS: list[_ArmSolver] = []
+"""Solvers built in this process (a handful: one per robot model, end-effector frame and joint set)."""
+
+
+def _arm_solver(robot: RobotModel, ee_frame: str, arm_joints: tuple[str, ...], q_indices: np.ndarray) -> ca.Function:
+    """The IPOPT solver of this arm, built on first use (~20 ms) and kept for the process."""
+    for entry in _SOLVERS:
+        if entry.model is robot.model and entry.frame == ee_frame and entry.joints == arm_joints:
+            return entry.solver
+    n, nq = len(q_indices), robot.model.nq
+    x, q_start, target = ca.SX.sym("x", n), ca.SX.sym("q_start", nq), ca.SX.sym("target", 3)
+    x_start, position_weight, regularisation = ca.SX.sym("x_start", n), ca.SX.sym("wp"), ca.SX.sym("wr")
+    q = ca.SX(q_start)
+    for k, index in enumerate(q_indices):
+        q[int(index)] = x[k]
+    error = SymbolicModel(robot.model).frame_position(ee_frame)(q) - target
+    objective = 0.5 * position_weight * ca.sumsqr(error) + 0.5 * regularisation * ca.sumsqr(x - x_start)
+    nlp = {"x": x, "p": ca.vertcat(q_start, target, x_start, position_weight, regularisation),
+           "f": objective, "g": error}
+    solver = ca.nlpsol(f"ik_{len(_SOLVERS)}", "ipopt", nlp, SOLVER_OPTIONS)
+    _SOLVERS.append(_ArmSolver(robot.model, ee_frame, arm_joints, solver))
+    return solver
+
+
+@dataclass(frozen=True)
 class _Problem:
-    """The IK problem of one arm: model, workspace, joint indices and bounds."""
+    """The IK problem of one arm: model, workspace, joint indices, bounds and its solver."""
 
     robot: RobotModel
     data: pin.Data
     frame_id: int
     q_start: np.ndarray
     q_indices: np.ndarray
-    v_indices: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     target_W: np.ndarray
+    solver: ca.Function
 
     def configuration(self, x: np.ndarray) -> np.ndarray:
         """Full configuration (nq,) with the arm joints set to x (rad)."""
@@ -86,21 +126,26 @@ class _Problem:
 
     def position_error(self, x: np.ndarray) -> np.ndarray:
         """End-effector position minus target in W, m, shape (3,)."""
-        model = self.robot.model
-        pin.framesForwardKinematics(model, self.data, self.configuration(x))
+        pin.framesForwardKinematics(self.robot.model, self.data, self.configuration(x))
         return self.data.oMf[self.frame_id].translation - self.target_W
 
-    def position_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """Linear Jacobian of the end effector in W (LOCAL_WORLD_ALIGNED) w.r.t. x, shape (3, n)."""
-        jacobian = pin.computeFrameJacobian(self.robot.model, self.data, self.configuration(x),
-                                            self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        return jacobian[:3, self.v_indices]
+    def stage(self, x0: np.ndarray, nearest: bool) -> tuple[np.ndarray, bool]:
+        """One stage from x0 (rad): the approach, or the nearest posture on the target (for an arm
+        with fewer joints than the 3 position coordinates, which has no choice: the least-squares
+        posture); its solution inside the bounds and whether IPOPT converged."""
+        redundant = len(self.q_indices) > 3
+        on_target = 0.0 if nearest and redundant else np.inf
+        weights = ([0.0, 1.0] if on_target == 0.0 else [1.0, 0.0]) if nearest else [1.0, REGULARISATION**2]
+        parameters = np.concatenate([self.q_start, self.target_W, self.q_start[self.q_indices], weights])
+        solution = self.solver(x0=x0, p=parameters, lbx=self.lower, ubx=self.upper, lbg=-on_target, ubg=on_target)
+        x = np.clip(np.asarray(solution["x"], dtype=float).ravel(), self.lower, self.upper)
+        return x, bool(self.solver.stats()["success"]) and bool(np.all(np.isfinite(x)))
 
 
-def _joint_indices(robot: RobotModel, arm_joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Configuration and velocity indices of 1-DOF joints; ValueError naming a bad joint."""
+def _joint_indices(robot: RobotModel, arm_joints: Sequence[str]) -> np.ndarray:
+    """Configuration indices of 1-DOF joints; ValueError naming a bad joint."""
     model = robot.model
-    q_indices, v_indices = [], []
+    q_indices = []
     for name in arm_joints:
         if not model.existJointName(name):
             valid = ", ".join(model.names[1:])
@@ -110,35 +155,14 @@ def _joint_indices(robot: RobotModel, arm_joints: Sequence[str]) -> tuple[np.nda
             raise ValueError(f"joint {name!r} has nq = {joint.nq}, nv = {joint.nv}: "
                              "the IK moves 1-DOF joints only")
         q_indices.append(joint.idx_q)
-        v_indices.append(joint.idx_v)
-    return np.array(q_indices, dtype=int), np.array(v_indices, dtype=int)
-
-
-def _stage(problem: _Problem, x0: np.ndarray, weight: float) -> np.ndarray:
-    """One least-squares stage from x0; ``weight`` (m/rad) pulls towards problem's start."""
-    x_start = problem.q_start[problem.q_indices]
-    n = len(x0)
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([problem.position_error(x), weight * (x - x_start)])
-
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        return np.vstack([problem.position_jacobian(x), weight * np.eye(n)])
-
-    fun, jac = ((residual, jacobian) if weight > 0.0
-                else (problem.position_error, problem.position_jacobian))
-    # least_squares sizes its first trust region by |x0|: joints of 1e-100 rad made it 1e-100 wide
-    # and overflowed its step computation; below TINY_ANGLE_RAD an angle starts at 0
-    x0 = np.where(np.abs(x0) < TINY_ANGLE_RAD, 0.0, x0)
-    solution = least_squares(fun, x0, jac=jac, bounds=(problem.lower, problem.upper), method="trf",
-                             ftol=SOLVER_TOLERANCE, xtol=SOLVER_TOLERANCE, gtol=SOLVER_TOLERANCE,
-                             max_nfev=MAX_EVALUATIONS)
-    return np.clip(solution.x, problem.lower, problem.upper)
+    return np.array(q_indices, dtype=int)
 
 
 def _solve_from(problem: _Problem, x0: np.ndarray) -> tuple[np.ndarray, float]:
     """Both stages from x0: arm joints (rad) and the position residual (m)."""
-    x = _stage(problem, _stage(problem, x0, REGULARISATION), 0.0)
+    approach, _ = problem.stage(x0, nearest=False)
+    nearest, converged = problem.stage(approach, nearest=True)
+    x = nearest if converged else approach
     return x, float(np.linalg.norm(problem.position_error(x)))
 
 
@@ -168,13 +192,14 @@ def solve_position_ik(robot: RobotModel, ee_frame: str, target_W: Sequence[float
     q0 = np.asarray(q_start, dtype=float)
     if q0.shape != (model.nq,):
         raise ValueError(f"q_start has shape {q0.shape}; expected ({model.nq},)")
-    q_indices, v_indices = _joint_indices(robot, arm_joints)
+    q_indices = _joint_indices(robot, arm_joints)
     lower, upper = model.lowerPositionLimit[q_indices], model.upperPositionLimit[q_indices]
     x_start = np.clip(q0[q_indices], lower, upper)
     q0 = q0.copy()
     q0[q_indices] = x_start
-    problem = _Problem(robot, model.createData(), robot.frame_id(ee_frame), q0, q_indices,
-                       v_indices, lower, upper, target)
+    frame_id = robot.frame_id(ee_frame)
+    problem = _Problem(robot, model.createData(), frame_id, q0, q_indices, lower, upper, target,
+                       _arm_solver(robot, ee_frame, tuple(arm_joints), q_indices))
     best_x, best_residual = _solve_from(problem, x_start)
     if best_residual > tolerance_m:
         candidates = [_solve_from(problem, x0) for x0 in _restart_points(problem)]

@@ -28,6 +28,7 @@ from dynamics.outcome import Outcome, Status
 from dynamics.simulate import GroundResult, RigValues, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from dynamics.simulate.inputs import TorqueCallable
 from planner.compensation import rig_feedforward
+from planner.lanes import lanes
 from planner.limits import COLLISION_QUANTITIES, Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
@@ -205,7 +206,6 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     q0, v0 = planned.q[0], planned.v[0]
     span = (0.0, float(t[-1]))
     step = float(t[1] - t[0])
-    space = simulate_space(robot, _controlled(setup, planned, tau_plan, tracking), span, q0, v0, dt=step)
     per_sample = int(round(rig.sample_period_s / step))
     schedule = fine.every(per_sample).suspension_references() if suspension == "schedule" else None
 
@@ -214,16 +214,21 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
                                schedule=schedule, record_every=record_every, rig_values=truth)
 
     arm_q = robot.arm_q_indices
-    uncompensated = on_rig(tau_plan, record_every=EE_EVERY)
-    feedforward = rig_feedforward(setup, t, tau_plan.tau, middle.a[:, robot.arm_v_indices], q0, v0)
-    rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
-    corners = {name: _joint_error(arm_q, space, on_rig(rig_series, EE_EVERY, truth))
-               for name, truth in rig_corners(setup)}
-    ground = feedforward.ground if not tracking and schedule is None else \
-        on_rig(_controlled(setup, planned, rig_series, tracking))
-    ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
-    ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
-    reports, misses = _limits(setup, planned, space, ground, fine, ee_distance)
+    with lanes() as side:   # the replays that nothing here waits for run beside the rest (planner.lanes)
+        space_run = side.submit(simulate_space, robot, _controlled(setup, planned, tau_plan, tracking), span, q0, v0,
+                                dt=step)
+        uncompensated_run = side.submit(on_rig, tau_plan, record_every=EE_EVERY)
+        feedforward = rig_feedforward(setup, t, tau_plan.tau, middle.a[:, robot.arm_v_indices], q0, v0)
+        rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
+        corner_runs = {name: side.submit(on_rig, rig_series, EE_EVERY, truth) for name, truth in rig_corners(setup)}
+        ground = feedforward.ground if not tracking and schedule is None else \
+            on_rig(_controlled(setup, planned, rig_series, tracking))
+        space = space_run.result()
+        ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
+        ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
+        reports, misses = _limits(setup, planned, space, ground, fine, ee_distance)
+        corners = {name: _joint_error(arm_q, space, run.result()) for name, run in corner_runs.items()}
+        uncompensated = uncompensated_run.result()
     limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0

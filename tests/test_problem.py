@@ -115,7 +115,7 @@ def _start_configuration(robot: RobotModel, start: dict[str, tuple[float, ...]])
 
 @given(case=st.sampled_from(sorted(IK_CASES)),
        offsets=st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=6))
-def test_ik_reaches_targets_from_fk_of_nearby_configurations(case: str, offsets: list[float]) -> None:
+def test_ik_reaches_targets_from_fk_of_nearby_configurations_nearest_the_start(case: str, offsets: list[float]) -> None:
     robot, arm_name, start = IK_CASES[case]
     arm = next(a for a in robot_arms(robot) if a.name == arm_name)
     model = robot.model
@@ -134,6 +134,8 @@ def test_ik_reaches_targets_from_fk_of_nearby_configurations(case: str, offsets:
     assert np.all(result.q[idx] >= lower - BOUND_TOL_RAD) and np.all(result.q[idx] <= upper + BOUND_TOL_RAD)
     others = np.setdiff1d(np.arange(model.nq), idx)
     np.testing.assert_array_equal(result.q[others], q_start[others])
+    if len(idx) > 3:   # a redundant arm: the IK's posture is the nearest the start that reaches the target
+        assert np.linalg.norm(result.q[idx] - q_start[idx]) <= np.linalg.norm(q_target[idx] - q_start[idx]) + 1e-9
 
 
 def test_ik_keeps_the_start_when_it_already_reaches_the_target() -> None:

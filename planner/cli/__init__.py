@@ -12,14 +12,17 @@ are checked before any work starts (:mod:`planner.output`).
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import os
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from dynamics.errors import CompileError
 from planner.cli import commands
@@ -32,8 +35,10 @@ from planner.cli.commands import (
     EXIT_OK,
 )
 from planner.errors import InputError
+from planner.lanes import threads
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "main",
+           "run"]
 
 DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
 
@@ -151,6 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
         return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     try:
+        threads()   # SPACEBED_THREADS checked before any work
         return int(args.handler(args))
     except InputError as error:
         print(f"spacebed: error: {error}", file=sys.stderr)
@@ -171,3 +177,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"spacebed: internal error: {type(error).__name__}: {summary}; traceback in "
               f"{_save_traceback(error, arguments)}", file=sys.stderr)
         return EXIT_INTERNAL
+
+
+def run() -> NoReturn:
+    """The ``spacebed`` executable: :func:`main`, then exit without the interpreter's teardown.
+
+    Freeing the loaded modules, kernels and models at exit took 0.1 s of every command (a
+    tenth of ``spacebed plan``); nothing of it is needed after the output is flushed.  What
+    an ordinary exit does that matters is done first: the remaining non-daemon threads are
+    joined, the ``atexit`` handlers run (temporary folders, finalizers) and the standard
+    streams are flushed (a closed pipe then gives exit 141, as in :func:`main`).
+    """
+    code = main()
+    for thread in threading.enumerate():
+        if thread is not threading.main_thread() and not thread.daemon:
+            thread.join()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:
+            _silence_stdout()
+            code = EXIT_BROKEN_PIPE
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
