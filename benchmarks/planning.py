@@ -18,13 +18,13 @@ For ``dual-arm-reach`` also, each in its own process:
   structure), with a warm kernel cache: their seconds and the libraries they compiled (none);
 - ``knots = "auto"`` (``planner.knots.auto_knots``): the grid chosen, each grid's check, the
   seconds, and that grid's cold and warm-shifted solves;
-- ``spacebed plan dual-arm-reach --no-plots``, wall time end to end (median of 3), and once
-  with an empty kernel cache (everything compiled: what the first ``make demo`` waits for,
-  less the venv).
+- ``spacebed plan dual-arm-reach --no-plots``, wall time end to end (median of 3), the same
+  with the plots (figures, snapshot, 3-D view; median of 3), and once with an empty kernel
+  cache (everything compiled: what the first ``make demo`` waits for, less the venv).
 
 Targets (issue 15; the Crocoddyl ratio is ``benchmarks.crocoddyl``): warm re-solve after the
 shift ≤ 10 ms; a build after a change ≤ 1 s and compiling nothing; ``spacebed plan`` ≤ 1.5 s
-(warm cache) and ≤ 60 s (empty cache); peak memory ≤ 1 GiB.
+(warm cache), ≤ 3 s with the plots, and ≤ 60 s (empty cache); peak memory ≤ 1 GiB.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ TARGET_SCENARIO = "dual-arm-reach"
 TARGET_WARM_S = 0.010
 TARGET_BUILD_S = 1.0
 TARGET_CLI_S = 1.5
+TARGET_CLI_PLOTS_S = 3.0
 TARGET_FRESH_CLI_S = 60.0
 TARGET_RSS_MIB = 1024.0
 SHIFT_M = 0.01
@@ -186,19 +187,21 @@ def bench_auto(name: str) -> dict[str, Any]:
             "peak_rss_mib": peak_rss_mib()}
 
 
-def bench_cli(name: str, runs: int, env: dict[str, str] | None = None) -> dict[str, Any]:
-    """``spacebed plan NAME --no-plots`` wall times (s), ``runs`` times, and its exit codes."""
+def bench_cli(name: str, runs: int, env: dict[str, str] | None = None, plots: bool = False) -> dict[str, Any]:
+    """``spacebed plan NAME --no-plots`` (``plots``: with the plots) wall times (s), ``runs`` times,
+    and its exit codes."""
     walls, codes = [], []
     full_env = {**os.environ, **(env or {})}
     with tempfile.TemporaryDirectory(prefix="spacebed-bench-run-") as scratch:
         for i in range(runs):
-            command = [str(Path(sys.executable).with_name("spacebed")), "plan", name, "--no-plots",
-                       "--out", str(Path(scratch) / f"run{i}"), "--force"]
+            command = [str(Path(sys.executable).with_name("spacebed")), "plan", name,
+                       *([] if plots else ["--no-plots"]), "--out", str(Path(scratch) / f"run{i}"), "--force"]
             started = time.perf_counter()
             done = subprocess.run(command, cwd=REPO, env=full_env, capture_output=True, text=True, check=False)
             walls.append(time.perf_counter() - started)
             codes.append(done.returncode)
-    return {"scenario": name, "wall_s": statistics.median(walls), "walls_s": walls, "exit_codes": codes}
+    return {"scenario": name, "plots": plots, "wall_s": statistics.median(walls), "walls_s": walls,
+            "exit_codes": codes}
 
 
 def run(names: list[str] | None = None, fresh: str | None = TARGET_SCENARIO,
@@ -212,21 +215,23 @@ def run(names: list[str] | None = None, fresh: str | None = TARGET_SCENARIO,
             for n in names]
     changes = run_json("benchmarks.planning", ["--scenario", TARGET_SCENARIO, "--changes-only"], timeout_s=timeout_s)
     auto = run_json("benchmarks.planning", ["--scenario", TARGET_SCENARIO, "--auto-only"], timeout_s=timeout_s)
-    cli = bench_cli(TARGET_SCENARIO, 3)
+    cli, cli_plots = bench_cli(TARGET_SCENARIO, 3), bench_cli(TARGET_SCENARIO, 3, plots=True)
     fresh_cli = None
     if fresh:
         with tempfile.TemporaryDirectory(prefix="spacebed-bench-cache-") as cache:
             fresh_cli = bench_cli(fresh, 1, env={"SPACEBED_CACHE": cache})
     return {"benchmark": "planning", "machine": machine(), "rows": rows, "changes": changes, "auto": auto,
-            "cli": cli, "cli_fresh_cache": fresh_cli, "target": _verdict(rows, changes, auto, cli, fresh_cli)}
+            "cli": cli, "cli_plots": cli_plots, "cli_fresh_cache": fresh_cli,
+            "target": _verdict(rows, changes, auto, cli, cli_plots, fresh_cli)}
 
 
 def _verdict(rows: list[dict[str, Any]], changes: dict[str, Any], auto: dict[str, Any], cli: dict[str, Any],
-             fresh_cli: dict[str, Any] | None) -> dict[str, Any]:
+             cli_plots: dict[str, Any], fresh_cli: dict[str, Any] | None) -> dict[str, Any]:
     target = next((r for r in rows if r["scenario"] == TARGET_SCENARIO and "error" not in r), None)
     verdict: dict[str, Any] = {"target": f"{TARGET_SCENARIO}: warm shifted <= {TARGET_WARM_S * 1e3:g} ms; build "
                                          f"after a change <= {TARGET_BUILD_S:g} s, nothing compiled; spacebed plan "
-                                         f"<= {TARGET_CLI_S:g} s (empty cache <= {TARGET_FRESH_CLI_S:g} s); "
+                                         f"<= {TARGET_CLI_S:g} s, with plots <= {TARGET_CLI_PLOTS_S:g} s (empty "
+                                         f"cache <= {TARGET_FRESH_CLI_S:g} s); "
                                          f"peak RSS <= {TARGET_RSS_MIB:g} MiB"}
     if target is None or "error" in changes:
         return {**verdict, "met": False, "note": "a worker failed"}
@@ -237,6 +242,7 @@ def _verdict(rows: list[dict[str, Any]], changes: dict[str, Any], auto: dict[str
         "warm_auto_knots": warm_auto <= TARGET_WARM_S,
         "build_after_change": all(b["build_s"] <= TARGET_BUILD_S and not b["compiled"] for b in builds),
         "cli": cli["wall_s"] <= TARGET_CLI_S and set(cli["exit_codes"]) == {0},
+        "cli_plots": cli_plots["wall_s"] <= TARGET_CLI_PLOTS_S and set(cli_plots["exit_codes"]) == {0},
         "cli_fresh_cache": fresh_cli is None or (fresh_cli["wall_s"] <= TARGET_FRESH_CLI_S
                                                  and fresh_cli["exit_codes"] == [0]),
         "peak_rss": max(r.get("peak_rss_mib", 0.0) for r in rows) <= TARGET_RSS_MIB,
@@ -277,16 +283,17 @@ def table(result: dict[str, Any]) -> str:
         lines.append(f"knots = 'auto': {auto['auto']['knots']} knots in {auto['auto_s']:.2f} s (tried {tried}); "
                      f"cold {auto['cold']['wall_s'] * 1e3:.1f} ms ({auto['cold']['iterations']} it), warm shifted "
                      f"{auto['warm_shifted']['wall_s'] * 1e3:.1f} ms ({auto['warm_shifted']['iterations']} it)")
-    cli, fresh = result.get("cli"), result.get("cli_fresh_cache")
-    if cli:
-        lines.append(f"spacebed plan {cli['scenario']} --no-plots: {cli['wall_s']:.2f} s (median of "
-                     f"{len(cli['walls_s'])}; exit {cli['exit_codes']})")
+    fresh = result.get("cli_fresh_cache")
+    for cli in (result.get("cli"), result.get("cli_plots")):
+        if cli:
+            lines.append(f"spacebed plan {cli['scenario']}{'' if cli['plots'] else ' --no-plots'}: "
+                         f"{cli['wall_s']:.2f} s (median of {len(cli['walls_s'])}; exit {cli['exit_codes']})")
     if fresh:
         lines.append(f"  with an empty kernel cache: {fresh['wall_s']:.1f} s (exit {fresh['exit_codes']})")
     v = result["target"]
     flags = ", ".join(f"{k} {'met' if v[k] else 'NOT met'}" for k in
-                      ("warm_default_knots", "warm_auto_knots", "build_after_change", "cli", "cli_fresh_cache",
-                       "peak_rss") if k in v)
+                      ("warm_default_knots", "warm_auto_knots", "build_after_change", "cli", "cli_plots",
+                       "cli_fresh_cache", "peak_rss") if k in v)
     lines.append(f"target {v['target']}: {'MET' if v['met'] else 'NOT MET'} ({flags or v.get('note', '')})")
     return "\n".join(lines)
 
@@ -297,12 +304,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--changes-only", action="store_true", help="only the builds after a change")
     parser.add_argument("--auto-only", action="store_true", help="only knots = 'auto'")
     parser.add_argument("--no-fresh", action="store_true", help="skip the empty-cache run")
+    parser.add_argument("--cli-only", action="store_true",
+                        help="only spacebed plan end to end, without and with the plots (medians of 5)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON line")
     args = parser.parse_args(argv)
     if args.json and args.scenario and len(args.scenario) == 1:   # worker: one scenario, this process
         name = args.scenario[0]
         worker = bench_changes if args.changes_only else bench_auto if args.auto_only else bench_scenario
         print(json.dumps(worker(name)))
+        return 0
+    if args.cli_only:
+        rows = [bench_cli(TARGET_SCENARIO, 5), bench_cli(TARGET_SCENARIO, 5, plots=True)]
+        print(json.dumps(rows) if args.json else "\n".join(
+            f"spacebed plan {TARGET_SCENARIO}{'' if r['plots'] else ' --no-plots'}: median {r['wall_s']:.2f} s "
+            f"({', '.join(f'{w:.2f}' for w in r['walls_s'])}; exit {r['exit_codes']}) on {machine()}" for r in rows))
         return 0
     result = run(args.scenario, fresh=None if args.no_fresh else TARGET_SCENARIO)
     print(json.dumps(result) if args.json else table(result))
