@@ -8,43 +8,43 @@ each script's ``--out`` option call it.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
-
-from studies import (
-    dd_torque_budget,
-    faults,
-    fidelity,
-    fidelity_envelope,
-    fig09,
-    fig11,
-    fig12,
-    fig13_14,
-    flexible_links,
-    time_optimal,
-    trials,
-)
 
 Figures = Mapping[str, "float | Figures"]
 Study = Callable[[Path], Figures]
 
-STUDIES: dict[str, Study] = {
-    "fig09": fig09.study,
-    "fig11": fig11.study,
-    "fig12": fig12.study,
-    "fig13_14": fig13_14.study,
-    "dd_torque_budget": dd_torque_budget.study,
-    "time_optimal": time_optimal.study,
-    "fidelity": fidelity.study,
-    "flexible_links": flexible_links.study,
-    "faults": faults.study,
-    "fidelity_envelope": fidelity_envelope.study,
-    "trials": trials.study,
-}
+
+class _Registry(Mapping[str, Study]):
+    """Study name → its ``study`` function, each module imported on first use (so that importing
+    one module of the package, :mod:`studies.run_plots` say, does not import every study)."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self._names = names
+
+    def __getitem__(self, name: str) -> Study:
+        if name not in self._names:
+            raise KeyError(name)
+        study: Study = importlib.import_module(f"studies.{name}").study
+        return study
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+STUDIES: Mapping[str, Study] = _Registry((
+    "fig09", "fig11", "fig12", "fig13_14", "dd_torque_budget", "time_optimal", "fidelity", "flexible_links",
+    "faults", "fidelity_envelope", "trials",
+))
+"""Each study's module is ``studies.NAME``; it is imported when its function is looked up."""
 
 
 def _as_floats(figures: Figures) -> dict[str, Any]:

@@ -46,9 +46,8 @@ def _figures(figures: dict[str, float]) -> None:
 
 
 def _plots(run_dir: Path) -> list[Path]:
-    from studies.run_plots import plot_run
-    from studies.view import snapshot, write_view
-    return [*plot_run(run_dir), snapshot(run_dir), write_view(run_dir)]
+    from studies.run_figures import write_run_figures
+    return write_run_figures(run_dir)
 
 
 def view_command(args: argparse.Namespace) -> int:

@@ -8,7 +8,8 @@ play/pause and speed, the time, the tightest limit of ``report.json``, and per c
 closest pair now and the report's worst.  :func:`snapshot` writes ``RUN/figures/snapshot.png``: the
 same solids at the start, the middle and the end.
 Both read a planning run or a retime output folder (``plan.npz``, ``verification.npz``,
-``report.json``); bad input raises :class:`planner.errors.InputError`.
+``report.json``); bad input raises :class:`planner.errors.InputError`.  :func:`write_page` and
+:func:`draw_snapshot` do the same from a run folder already read and its scene built.
 Command line: ``python -m studies.view RUN_DIR [--out FILE.html]``.
 """
 
@@ -20,11 +21,11 @@ from pathlib import Path
 
 from planner.errors import InputError
 from studies.view.page import payload, render_page
-from studies.view.run import read_run
-from studies.view.scene import MAX_FRAMES, build_scene
-from studies.view.still import snapshot
+from studies.view.run import RunFolder, read_run
+from studies.view.scene import MAX_FRAMES, Scene, build_scene
+from studies.view.still import draw_snapshot, snapshot
 
-__all__ = ["write_view", "snapshot"]
+__all__ = ["draw_snapshot", "snapshot", "write_page", "write_view"]
 
 VIEW_NAME = "view.html"
 
@@ -48,8 +49,14 @@ def write_view(run_dir: Path, out: Path | None = None, max_frames: int = MAX_FRA
     ``max_frames`` caps the samples kept (a longer run is subsampled evenly).  InputError for a bad run
     folder or an ``out`` that cannot be written."""
     run = read_run(Path(run_dir))
-    path = Path(run_dir) / VIEW_NAME if out is None else Path(out)
-    page = render_page(payload(run, build_scene(run, max_frames)))
+    return write_page(run, build_scene(run, max_frames), out)
+
+
+def write_page(run: RunFolder, scene: Scene, out: Path | None = None) -> Path:
+    """Write the replay page of ``scene`` (built from ``run``) to ``out`` (default ``run.path/view.html``);
+    return its path.  InputError for an ``out`` that cannot be written."""
+    path = run.path / VIEW_NAME if out is None else Path(out)
+    page = render_page(payload(run, scene))
     try:
         _write_atomically(path, page)
     except OSError as error:

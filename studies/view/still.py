@@ -17,13 +17,15 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.colors import LinearSegmentedColormap, Normalize  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D, proj3d  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from planner.errors import InputError  # noqa: E402
-from studies.view.run import read_run  # noqa: E402
+from studies.view.run import RunFolder, read_run  # noqa: E402
 from studies.view.scene import (  # noqa: E402
     CAMERA_DIRECTION_W,
     Layer,
@@ -41,6 +43,13 @@ THINNEST_POINTS = 0.8
 """Least drawn width of a wire, points (1/72 in): a wire of a few mm is thinner than a pixel."""
 MIN_AXIS_SHARE = 0.4
 """Each axis spans at least this share of the longest one (a planar scene stays readable)."""
+FIGURE_IN = (15.0, 5.6)
+"""Width and height of the snapshot, in."""
+PANEL_IN, PANEL_PITCH_IN, PANEL_ORIGIN_IN = 4.1, 4.51, (0.04, 0.62)
+"""The three square 3-D panels, in: their side, the distance between their left edges (room for a panel's
+z tick labels and label right of it), the lower left corner of the first (room for the figure title above)."""
+COLOUR_BAR_IN = (14.13, 1.09, 0.16, 3.16)
+"""The colour bar's left, bottom, width and height, in (its tick labels and label right of it)."""
 _FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
 """Faces of a box by corner index (corners ordered x, y, z from - to +, as
 :func:`~studies.view.scene.box_corners` makes them)."""
@@ -83,12 +92,37 @@ def _draw(ax: Axes3D, scene: Scene, k: int, norm: Normalize, points_per_m: float
                 lw=max(2 * wires.radius_m[w] * points_per_m, THINNEST_POINTS), solid_capstyle="round")
 
 
+def _inches(fig: Figure, left: float, bottom: float, width: float, height: float
+            ) -> tuple[float, float, float, float]:
+    """The rectangle (left, bottom, width, height) in inches on ``fig``, in figure fractions."""
+    width_in, height_in = fig.get_size_inches()
+    return left / width_in, bottom / height_in, width / width_in, height / height_in
+
+
+def _panel_layout(fig: Figure) -> tuple[list[Axes3D], Axes]:
+    """Three 3-D panels side by side and the colour bar's axes right of them, placed at fixed inches (no layout
+    engine: ``layout="constrained"`` measured every tick label of the panels twice)."""
+    panels = []
+    for column in range(3):
+        left, bottom = PANEL_ORIGIN_IN[0] + column * PANEL_PITCH_IN, PANEL_ORIGIN_IN[1]
+        ax = fig.add_axes(_inches(fig, left, bottom, PANEL_IN, PANEL_IN), projection="3d", computed_zorder=False)
+        if not isinstance(ax, Axes3D):
+            raise TypeError(f"matplotlib gave {type(ax).__name__} for a 3-D projection")
+        panels.append(ax)
+    return panels, fig.add_axes(_inches(fig, *COLOUR_BAR_IN))
+
+
 def snapshot(run_dir: Path) -> Path:
     """Write ``run_dir/figures/snapshot.png`` (the scene at the start, middle and end); return its path.
     InputError for a bad run folder or one that cannot be written."""
     run = read_run(Path(run_dir))
-    scene = build_scene(run)
-    out_dir = Path(run_dir) / "figures"
+    return draw_snapshot(run, build_scene(run))
+
+
+def draw_snapshot(run: RunFolder, scene: Scene) -> Path:
+    """Write ``run.path/figures/snapshot.png`` of ``scene`` (built from ``run``); return its path.
+    InputError for a folder that cannot be written."""
+    out_dir = run.path / "figures"
     low, high = scene_bounds(scene)
     centre, half = (low + high) / 2.0, np.maximum((high - low) / 2.0 + 0.1, MIN_AXIS_SHARE * np.max(high - low) / 2.0)
     low, high = centre - half, centre + half
@@ -98,14 +132,11 @@ def snapshot(run_dir: Path) -> Path:
     azimuth = float(np.degrees(np.arctan2(direction[1], direction[0])))
     elevation = float(np.degrees(np.arctan2(direction[2], np.hypot(direction[0], direction[1]))))
     last = len(scene.t_s) - 1
-    fig = plt.figure(figsize=(15, 5.6), layout="constrained")
+    fig = plt.figure(figsize=FIGURE_IN)
     fig.suptitle(f"{run.name} ({run.status}): the collision model of the ground robot (orange) with its suspension "
                  f"arms and wires, space twin (blue) beside it; wire colour: tension − nominal, ±{span:.3g} N")
-    panels = []
-    for column, (label, k) in enumerate((("start", 0), ("middle", last // 2), ("end", last))):
-        ax = fig.add_subplot(1, 3, column + 1, projection="3d", computed_zorder=False)
-        if not isinstance(ax, Axes3D):
-            raise TypeError(f"matplotlib gave {type(ax).__name__} for a 3-D projection")
+    panels, colour_bar = _panel_layout(fig)
+    for ax, (label, k) in zip(panels, (("start", 0), ("middle", last // 2), ("end", last)), strict=True):
         ax.set_title(f"{label}: t = {scene.t_s[k]:.2f} s")
         ax.set(xlim=(low[0], high[0]), ylim=(low[1], high[1]), zlim=(low[2], high[2]),
                xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
@@ -114,12 +145,10 @@ def snapshot(run_dir: Path) -> Path:
         for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.set_major_locator(MaxNLocator(4))
         ax.view_init(elev=elevation, azim=azimuth)
-        panels.append((ax, k))
-    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=TENSION_COLOURS), ax=fig.axes, shrink=0.6,
-                 label="wire tension − nominal (N)")
-    fig.draw_without_rendering()   # lays the panels out, so that a metre's length on them is known
-    for ax, k in panels:
+        ax.apply_aspect()   # the panel's final place, so that a metre's length on it is known
         _draw(ax, scene, k, norm, _points_per_m(ax, centre, azimuth))
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=TENSION_COLOURS), cax=colour_bar,
+                 label="wire tension − nominal (N)")
     path = out_dir / SNAPSHOT_NAME
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
