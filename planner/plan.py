@@ -54,6 +54,26 @@ class LimitReport:
                 "ok": self.ok, "where": self.where}
 
 
+def margins(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(margin, relative)`` of ``lower <= values <= upper`` (arrays of one shape): each value's
+    distance inside its bounds in their unit (negative beyond them, -inf for NaN), and that
+    distance per the bounds' half-range (the bound's magnitude, at least 1, where one is infinite)."""
+    margin = np.minimum(values - lower, upper - values)
+    margin = np.where(np.isnan(margin), -np.inf, margin)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    scale = np.where(finite, (upper - lower) / 2.0,
+                     np.maximum(np.abs(np.where(np.isfinite(upper), upper, lower)), 1.0))
+    return margin, margin / np.maximum(scale, 1e-12)
+
+
+def report_at(name: str, unit: str, value: float, lower: float, upper: float, margin: float,
+              where: str) -> LimitReport:
+    """The LimitReport of the worst entry: its ``value``, bounds and ``margin`` (in ``unit``)."""
+    bound = upper if upper - value <= value - lower else lower
+    return LimitReport(name=name, unit=unit, worst=float(value), bound=float(bound), margin=float(margin),
+                       where=where)
+
+
 def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray,
              labels: list[str], times: np.ndarray | None = None) -> LimitReport:
     """The LimitReport of ``lower <= values <= upper``.
@@ -66,17 +86,10 @@ def worst_of(name: str, unit: str, values: np.ndarray, lower: np.ndarray, upper:
     values = np.atleast_2d(np.asarray(values, dtype=float))
     lower = np.broadcast_to(np.asarray(lower, dtype=float), values.shape)
     upper = np.broadcast_to(np.asarray(upper, dtype=float), values.shape)
-    margin = np.minimum(values - lower, upper - values)
-    margin = np.where(np.isnan(margin), -np.inf, margin)
-    finite = np.isfinite(lower) & np.isfinite(upper)
-    scale = np.where(finite, (upper - lower) / 2.0,
-                     np.maximum(np.abs(np.where(np.isfinite(upper), upper, lower)), 1.0))
-    k, j = np.unravel_index(int(np.argmin(margin / np.maximum(scale, 1e-12))), margin.shape)
-    closer_upper = upper[k, j] - values[k, j] <= values[k, j] - lower[k, j]
-    bound = upper[k, j] if closer_upper else lower[k, j]
-    return LimitReport(name=name, unit=unit, worst=float(values[k, j]), bound=float(bound),
-                       margin=float(margin[k, j]),
-                       where=f"{labels[j]} at " + (f"t = {times[k]:.3f} s" if times is not None else f"sample {k}"))
+    margin, relative = margins(values, lower, upper)
+    k, j = np.unravel_index(int(np.argmin(relative)), margin.shape)
+    return report_at(name, unit, values[k, j], lower[k, j], upper[k, j], margin[k, j],
+                     f"{labels[j]} at " + (f"t = {times[k]:.3f} s" if times is not None else f"sample {k}"))
 
 
 @dataclass(frozen=True)

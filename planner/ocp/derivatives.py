@@ -11,9 +11,10 @@
   (:func:`planner.ocp.kernels._gauss_newton_stage`), so neither its graph nor its cost
   grows per stage beyond the kernels (20 knots: 2.6 ms a call against 4.1 ms assembled
   stage by stage, which also built in O(N) graph nodes a stage).
-- The Lagrangian's gradient and the objective's gradient: one reverse sweep per point (the
-  torque kernel's for the effort and the torque rows, the rig kernel's for its rows, the
-  step's for the dynamics rows).
+- The Lagrangian's gradient: the torque Jacobians the Gauss-Newton blocks need anyway, times the
+  torque rows' and the effort's weights (one node per point shared by both, and by the torque
+  rows' Jacobian blocks), one reverse sweep per point for the rig kernel's rows and the step's
+  dynamics rows.  The objective's gradient: the torque kernel's reverse sweep (no Jacobian).
 
 fatrop reads gradient outputs as dense vectors, so they are densified (a structurally
 sparse objective gradient made it diverge).
@@ -34,12 +35,15 @@ if TYPE_CHECKING:
 
 
 def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca.MX, objective: ca.MX,
-                 stages: list[StageRows], starts: ca.MX, ends: ca.MX, c_effort: np.ndarray, c_smooth: float,
-                 c_attitude: float, select_start: ca.DM, select_end: ca.DM, select_a: ca.DM) -> dict[str, ca.Function]:
+                 stages: list[StageRows], torque_jacobians: dict[str, list[ca.MX]], c_effort: np.ndarray,
+                 c_smooth: float, c_attitude: float, select_start: ca.DM, select_end: ca.DM,
+                 select_a: ca.DM) -> dict[str, ca.Function]:
     """The NLP's derivative functions, assembled stage by stage: the constraint
     Jacobian (block diagonal plus the identity of the next state in the dynamics
     rows), the Gauss-Newton Hessian with the goal curvature, the Lagrangian's
-    gradient and the objective's gradient."""
+    gradient and the objective's gradient.  ``torque_jacobians`` are the torque
+    Jacobians (n, nz) at each interval's ``"start"`` and ``"end"``, the nodes the
+    stages' torque rows use."""
     K, L = nlp.kernels, nlp.layout
     N, nx, nw = L.knots, L.nx, L.nw
     attitude = ca.DM(ca.Sparsity.triplet(3, nw, [0, 1, 2], [3, 4, 5]), 1.0) if nlp.robot.floating else None
@@ -81,7 +85,7 @@ def gauss_newton(nlp: ConstantAccelerationCollocation, X: ca.MX, P: ca.MX, g: ca
     if nlp.reach_curvature is not None:
         reach, rows = nlp.reach_curvature
         curvature = reach(last[:L.nq], lam_parts[N][counts[N] - rows:])
-    hessian = _hessian(K, L, starts, ends, c_effort,
+    hessian = _hessian(K, L, torque_jacobians, c_effort,
                        _linear_gram(c_smooth * select_a, None if attitude is None else c_attitude * attitude),
                        None if attitude is None else c_attitude * attitude[:, :nx], lam_f, curvature)
     grad_p = ca.densify(ca.jtimes(g, P, lam_g, True))
@@ -103,19 +107,17 @@ def _linear_gram(smooth: ca.DM, attitude: ca.DM | None) -> ca.DM:
     return gram if attitude is None else gram + ca.mtimes(attitude.T, attitude)
 
 
-def _hessian(K: PointKernels, L: Layout, starts: ca.MX, ends: ca.MX, c_effort: np.ndarray, linear: ca.DM,
-             final_attitude: ca.DM | None, lam_f: ca.MX, curvature: ca.MX | None) -> ca.MX:
+def _hessian(K: PointKernels, L: Layout, torque_jacobians: dict[str, list[ca.MX]], c_effort: np.ndarray,
+             linear: ca.DM, final_attitude: ca.DM | None, lam_f: ca.MX, curvature: ca.MX | None) -> ca.MX:
     """The Gauss-Newton Hessian, block diagonal by stage: ``2 λ_f`` times the stage blocks of the
-    compiled per-model stage function ``K.gauss_newton`` (the torques at the stage's interval start
-    and at the end of the interval before, weighted by ``c_effort``) plus the linear residuals'
+    compiled per-model stage function ``K.gauss_newton`` (of ``torque_jacobians`` at the stage's
+    interval start and at the end of the interval before, weighted by ``c_effort``) plus the linear residuals'
     ``linear``, and the goal curvature in the last block.  The stage function is mapped over the
     stages and its nonzeros become the matrix as they are (the block-diagonal pattern stores dense
     blocks one after the other): no per-stage graph, O(N) to build."""
     N, n, nx, nw, nz = L.knots, L.n, L.nx, L.nw, L.nq + 2 * L.n
     weights = ca.repmat(ca.DM(c_effort), 1, N)
-    jacobian = K.torque.jacobian()
-    at_starts = ca.densify(jacobian.map(N)(starts, ca.MX(n, N)))
-    at_ends = ca.densify(jacobian.map(N)(ends, ca.MX(n, N)))
+    at_starts, at_ends = ca.horzcat(*torque_jacobians["start"]), ca.horzcat(*torque_jacobians["end"])
     previous = ca.horzcat(ca.MX(n, nz), at_ends[:, :nz * (N - 1)])     # stage 0 has no interval before
     blocks = 2 * lam_f * (K.gauss_newton.map(N)(at_starts, previous, weights) + ca.repmat(linear, 1, N))
     last = K.gauss_newton(ca.MX(n, nz), at_ends[:, nz * (N - 1):], ca.DM(c_effort))[:nx, :nx]

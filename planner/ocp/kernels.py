@@ -21,7 +21,9 @@ The rig and collision kernels are :class:`~planner.ocp.row_kernels.RowKernel` s.
 
 The explicit *step* integrates one interval of constant arm acceleration: arm joints
 exactly, the base pose with the trapezoid rule on SE(3) of the zero-momentum base
-velocity (which depends on the arm joints only, so the step is explicit).
+velocity (which depends on the arm joints only, so the step is explicit).  The *reach*
+kernel gives the end effectors' positions for the goal rows, with their Jacobian and
+curvature (in CasADi's virtual machine they cost 0.4 ms of a warm 4-knot re-solve).
 
 Each function is generated from the symbolic twin and compiled once to C
 (:func:`planner.compiled.compiled`, found again by a hash of its graph); where no C
@@ -88,6 +90,8 @@ class PointKernels:
       ``step_vjp(z, h, μ)`` its reverse sweep.
     - ``velocity(q, v_arm)``: the full velocity (base velocity from zero momentum).
     - ``gauss_newton(J_start, J_end, w)``: a stage's Gauss-Newton block (:func:`_gauss_newton_stage`).
+    - ``reach(q)``: the positions (m, world frame) of the end effectors ``reach_frames``, three rows
+      each, with its Jacobian; ``reach_curvature(q, λ)`` the Hessian of ``λᵀreach``.
 
     ``interval`` and ``knot`` list the point's quantities (the torques first); ``parameters``
     is this setup's ``r``; ``sym`` the robot's symbolic twin in 0 g.  With a warm kernel cache
@@ -118,6 +122,8 @@ class PointKernels:
         self.torque, self.torque_vjp = functions["ocp_torque"], functions["ocp_torque_vjp"]
         self.step, self.step_vjp = functions["ocp_step"], functions["ocp_step_vjp"]
         self.velocity, self.gauss_newton = functions["ocp_velocity"], functions["ocp_gauss_newton"]
+        self.reach_frames = robot.ee_frames
+        self.reach, self.reach_curvature = functions["ocp_reach"], functions["ocp_reach_curvature"]
 
     def _row_kernel(self, setup: Setup, functions: dict[str, ca.Function], kind: str, rows: RowLayout,
                     n_interval: int, recipe: str) -> RowKernel:
@@ -188,7 +194,13 @@ class PointKernels:
             q_next[:7] = sym.integrate()(q, ca.vertcat(increment, ca.SX.zeros(n)))[:7]
         build(ca.Function("ocp_step", [z, h], [ca.vertcat(q_next, v_next)]), True, True)
         build(ca.Function("ocp_velocity", [q, v_arm], [motion.v]), False, False)
-        build(_gauss_newton_stage(nq, n), False, False)
+        reach = ca.vertcat(*[sym.frame_position(frame)(q) for frame in robot.ee_frames])
+        build(ca.Function("ocp_reach", [q], [reach]), True, False)
+        weights = ca.SX.sym("lam", reach.numel())
+        build(ca.Function("ocp_reach_curvature", [q, weights], [ca.densify(ca.hessian(ca.dot(weights, reach), q)[0])]),
+              False, False)
+        torque_columns = ca.jacobian_sparsity(motion.tau, z).get_col()
+        build(_gauss_newton_stage(nq, n, sorted(set(torque_columns))), False, False)
         return functions, {"kernels": kernels}, libraries
 
     def _compiler(self, functions: dict[str, ca.Function], libraries: dict[str, Path]
@@ -232,30 +244,34 @@ def _layout(sizes: list[tuple[Quantity, int]]) -> tuple[RowLayout, int]:
     return rows, n_interval
 
 
-def _gauss_newton_stage(nq: int, n: int) -> ca.Function:
+def _gauss_newton_stage(nq: int, n: int, columns: Sequence[int]) -> ca.Function:
     """``(J_start, J_end, w) -> H`` (nw, nw): the Gauss-Newton block ``Σ (w∘J S)ᵀ(w∘J S)`` of a
     stage's torque residuals, ``J_start`` (n, nz) the torque Jacobian at its interval's start
     ``(q, v, a)`` and ``J_end`` at the end of the interval before ``(q, v, p)`` (zeros at the first
     stage; the last stage's ``(nx, nx)`` block is the top left of one with ``J_start`` zero), ``w``
-    (n,) the residuals' weights; ``S`` places ``z`` in the stage variables ``(q, v, p, a)``."""
-    nx, nz = nq + 2 * n, nq + 2 * n
-    start, end, weights = ca.SX.sym("J_start", n, nz), ca.SX.sym("J_end", n, nz), ca.SX.sym("w", n)
+    (n,) the residuals' weights; ``S`` places ``z`` in the stage variables ``(q, v, p, a)``.
+
+    Only the Jacobians' ``columns`` that can be nonzero enter (a free-floating base's pose does not
+    move the 0 g torques).  Each Gram matrix is a loop over its columns of one small function
+    (``Jᵀ(w²∘J e_j)``), not straight-line code: the unrolled one (dual-arm: 50k instructions, some
+    400 kB of machine code) ran at the speed of the instruction cache, 0.38 ms more in a warm
+    4-knot re-solve's five Hessians."""
+    nx, nz, m = nq + 2 * n, nq + 2 * n, len(columns)
+    jacobian, squares, column = ca.SX.sym("J", n, m), ca.SX.sym("w2", n), ca.SX.sym("e", n)
+    gram = ca.Function("ocp_gauss_newton_column", [jacobian, squares, column],
+                       [ca.mtimes(jacobian.T, squares * column)]).map(m, [True, True, False], [False])
+    stage_index = list(range(nq + n)) + list(range(nx, nx + n))      # z = (q, v, a) in (q, v, p, a)
+    at_start = [stage_index[c] for c in columns]
+    before = [i for i, c in enumerate(columns) if c < nx]                # (q, v, p) of the interval before
+    gram_start, gram_end = ca.SX.sym("G_start", m, m), ca.SX.sym("G_end", m, m)
     block = ca.SX(nx + n, nx + n)
-    placed_start = list(range(nq + n)) + list(range(nx, nx + n))
-    block[placed_start, placed_start] = _gram(ca.diag(weights) @ start)
-    block[:nx, :nx] += _gram(ca.diag(weights) @ end)
-    return ca.Function("ocp_gauss_newton", [start, end, weights], [ca.densify(block)])
-
-
-def _gram(matrix: ca.SX) -> ca.SX:
-    """``AᵀA`` of an SX matrix, each entry of the upper triangle computed once and mirrored (half
-    the products of ``mtimes``)."""
-    columns = ca.horzsplit(matrix, 1)
-    gram = ca.SX(matrix.shape[1], matrix.shape[1])
-    for i, left in enumerate(columns):
-        for j in range(i, len(columns)):
-            gram[i, j] = gram[j, i] = ca.dot(left, columns[j])
-    return gram
+    block[at_start, at_start] = gram_start
+    block[[columns[i] for i in before], [columns[i] for i in before]] += gram_end[before, before]
+    place = ca.Function("ocp_gauss_newton_place", [gram_start, gram_end], [ca.densify(block)])
+    start, end, weights = ca.MX.sym("J_start", n, nz), ca.MX.sym("J_end", n, nz), ca.MX.sym("w", n)
+    used_start, used_end, w2 = start[:, list(columns)], end[:, list(columns)], weights * weights
+    return ca.Function("ocp_gauss_newton", [start, end, weights],
+                       [place(gram(used_start, w2, used_start), gram(used_end, w2, used_end))])
 
 
 RECIPE_MODULES = ("planner.ocp.kernels", "planner.ocp.row_kernels", "planner.compiled", "dynamics.rig_symbolic",
@@ -271,7 +287,8 @@ def _recipe(setup: Setup, quantities: Sequence[Quantity]) -> str:
     arms = [(repr(arm.params), repr(arm.mount), arm.height_m, arm.name, arm.gravity_m_s2, arm.frame_names,
              arm.model.saveToString()) for arm in setup.arms]
     parts = [robot.with_gravity(0.0).saveToString(), robot.arm_q_indices.tolist(), robot.arm_v_indices.tolist(),
-             robot.arm_joint_names, robot.gimbal_frames, robot.floating, arms, [q.value for q in quantities],
+             robot.arm_joint_names, robot.gimbal_frames, robot.ee_frames, robot.floating, arms,
+             [q.value for q in quantities],
              rig_parameters(setup).size]
     if any(quantity in COLLISION_QUANTITIES for quantity in quantities):
         parts += collision_recipe_parts(setup)

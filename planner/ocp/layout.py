@@ -88,7 +88,8 @@ class RowGroup:
     - lower, upper (full,): fixed bounds; ``kind`` "" keeps them, else it names the kernel rows
       whose limits bound the group ("torque", "rig point" or "rig interval").
     - transposed: ``(λ, λ_f) ↦ Jᵀλ`` for the present rows' multipliers λ, plus λ_f times the
-      objective's torque terms for the torque groups.
+      objective's torque terms for the torque groups; ``effort``: the torque groups' product
+      for the objective's gradient alone (None for other groups).
     """
 
     value: ca.MX
@@ -99,6 +100,7 @@ class RowGroup:
     jacobian: ca.MX | ca.DM | None
     transposed: Transposed
     kind: str
+    effort: Transposed | None
 
 
 @dataclass
@@ -109,7 +111,7 @@ class StageRows:
 
     def add(self, value: ca.MX, lower: float | np.ndarray, upper: float | np.ndarray,
             jacobian: ca.MX | ca.DM | None, transposed: Transposed | None = None, kind: str = "",
-            full: int | None = None, present: np.ndarray | None = None) -> None:
+            full: int | None = None, present: np.ndarray | None = None, effort: Transposed | None = None) -> None:
         """Rows ``value`` (all of the group unless ``full`` and ``present`` say which)."""
         rows = int(value.numel())
         full = rows if full is None else full
@@ -117,7 +119,7 @@ class StageRows:
             value, full, np.arange(rows) if present is None else np.asarray(present, dtype=int),
             np.broadcast_to(np.asarray(lower, dtype=float), (full,)),
             np.broadcast_to(np.asarray(upper, dtype=float), (full,)),
-            jacobian, transposed or _transposed_product(jacobian), kind))
+            jacobian, transposed or _transposed_product(jacobian), kind, effort))
 
     @property
     def values(self) -> list[ca.MX]:
@@ -150,8 +152,7 @@ class StageRows:
 
     def effort_gradient(self) -> ca.MX:
         """The gradient of the objective's torque terms w.r.t. the stage's variables."""
-        return _sum([group.transposed(ca.MX(0, 1), ca.MX(1.0)) for group in self.groups
-                     if group.kind == "torque"])
+        return _sum([group.effort(ca.MX(0, 1), ca.MX(1.0)) for group in self.groups if group.effort is not None])
 
 
 def _sum(parts: list[ca.MX]) -> ca.MX:

@@ -226,7 +226,7 @@ class OCP:
         (fatrop's restoration phase was seen not to return from there).  The result, the last
         solver's stats, the solver's name, what each attempt returned and the iterations of all."""
         t = self.transcription
-        args: dict[str, Any] = dict(x0=x_start, lbx=t.lbx, ubx=t.ubx, lbg=t.lbg, ubg=t.ubg, p=self.parameters)
+        args: dict[str, Any] = dict(x0=x_start, p=self.parameters, **t.solver_bounds)
         attempts: list[str] = []
         iterations = 0
         result: dict[str, Any] | None = None

@@ -5,7 +5,7 @@ every one is), yet each costs its rows' Jacobians at every point and every itera
 and fatrop's factorisation grows with the inequality rows of a stage.  So a
 fixed-duration OCP first imposes only the limits its initial guess comes near
 (:func:`initial_screen`), solves, evaluates every limit at the knots, brings in the
-quantities whose limits the plan misses (:func:`violated`) and re-solves warm
+quantities whose limits the plan misses (:meth:`planner.ocp.knot_values.KnotValues.missed`) and re-solves warm
 (:meth:`planner.ocp.OCP.solve`), until none is missed.  A plan so found meets every
 limit at the knots, as one of the full NLP does: where the limits left out do not bind,
 the screened NLP's optimum is the full one's (their multipliers are zero).  The collision
@@ -22,7 +22,7 @@ import numpy as np
 
 from planner.limits import COLLISION_QUANTITIES, Quantity
 
-__all__ = ["ALWAYS_SCREENED", "SCREEN_MARGIN", "initial_screen", "violated"]
+__all__ = ["ALWAYS_SCREENED", "SCREEN_MARGIN", "initial_screen"]
 
 Bounds = dict[Quantity, tuple[np.ndarray, np.ndarray]]
 
@@ -53,17 +53,3 @@ def initial_screen(values: dict[Quantity, np.ndarray], bounds: Bounds) -> frozen
     return frozenset(quantity for quantity, (lower, upper) in bounds.items()
                      if quantity in values and np.min(_margins(values[quantity], lower, upper)) < SCREEN_MARGIN)
 
-
-def violated(values: dict[Quantity, np.ndarray], bounds: Bounds) -> frozenset[Quantity]:
-    """The quantities whose ``values`` miss their ``bounds`` by more than round-off (1e-9 of
-    the bound, as :attr:`planner.plan.LimitReport.ok`)."""
-    missed = []
-    for quantity, (lower, upper) in bounds.items():
-        if quantity not in values:
-            continue
-        value = values[quantity]
-        slack = 1e-9 * np.maximum(1.0, np.maximum(np.abs(np.where(np.isfinite(lower), lower, 0.0)),
-                                                  np.abs(np.where(np.isfinite(upper), upper, 0.0))))
-        if np.any(value < lower - slack) or np.any(value > upper + slack) or np.any(np.isnan(value)):
-            missed.append(quantity)
-    return frozenset(missed)

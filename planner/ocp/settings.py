@@ -24,10 +24,11 @@ FATROP_TOLERANCE = 1e-6
 """fatrop's overall NLP error at convergence (as IPOPT's ``tol``)."""
 
 FATROP_WARM_START_OPTIONS: dict[str, Any] = {"mu_init": 1e-7, "bound_push": 1e-9, "tolerance": 1e-5}
-"""fatrop from a previous solution: it takes the primal point only, so the barrier
-starts small and the point is not pushed off its active bounds; a re-solve stops at
-an NLP error of 1e-5 (the end conditions are still checked to 1e-5 and every limit
-on the 1 ms grid by verification).  Measured for a 1 cm shift of the dual-arm
+"""fatrop from a previous solution: it takes the primal point only (CasADi 3.8's interface hands
+fatrop no multipliers, ``lam_x0``/``lam_g0`` are ignored; the equality multipliers start as
+fatrop's least-squares estimate there), so the barrier starts small and the point is not pushed
+off its active bounds; a re-solve stops at an NLP error of 1e-5 (the end conditions are still
+checked to 1e-5 and every limit on the 1 ms grid by verification).  Measured for a 1 cm shift of the dual-arm
 targets: 5 iterations (7 at 1e-6), against 13 cold."""
 
 SOLVERS = ("auto", "fatrop", "ipopt")

@@ -33,12 +33,13 @@ from planner.ocp.bounds import bounds_by_quantity, kernel_bounds, variable_bound
 from planner.ocp.derivatives import gauss_newton
 from planner.ocp.guess import clear_goal, minimum_jerk
 from planner.ocp.kernels import point_kernels
+from planner.ocp.knot_values import KnotValues
 from planner.ocp.layout import Layout, NamedConstraint, StageRows, Transposed
 from planner.ocp.point_rows import add_kernel_rows, kernel_block, sparse_ones
 from planner.ocp.row_kernels import RowKernel
-from planner.ocp.screen import ALWAYS_SCREENED, initial_screen, violated
+from planner.ocp.screen import ALWAYS_SCREENED, initial_screen
 from planner.ocp.settings import MIN_TIME_REGULARIZATION, Goal, OCPSettings
-from planner.plan import LimitReport, worst_of
+from planner.plan import LimitReport
 from planner.setup import Setup
 
 
@@ -79,8 +80,9 @@ class ConstantAccelerationCollocation:
                                          + [values for _, values in goal.waypoints])
         report_x = ca.MX.sym("x", self.layout.size)
         self.constraints = self._named_constraints(report_x)
-        self._last_values: tuple[bytes, list[np.ndarray]] | None = None
+        self.knot_values = KnotValues(self.constraints, report_x)
         self.report_fn = ca.Function("report", [report_x], [c.expr for c in self.constraints])
+        self._velocity = self.kernels.velocity.map(self.layout.knots + 1)
         self.x0 = minimum_jerk(self.layout, self.start_q, clear_goal(setup, self.kernels, goal, guess_goal_q,
                                                                      self._bounds),
                                self.robot.arm_q_indices, settings.duration_s or 4.0)
@@ -122,28 +124,18 @@ class ConstantAccelerationCollocation:
 
     def violations(self, x: np.ndarray) -> frozenset[Quantity]:
         """The quantities the screen leaves out whose limits ``x`` misses at the knots."""
-        return violated(self._values(x), self._bounds) - self.screen
+        return self.knot_values.missed(x, self._band) - self.screen
 
     def path_violations(self, x: np.ndarray) -> frozenset[Quantity]:
         """The path quantities (order 0) of kernel rows the screen holds whose limits ``x``
         misses at the knots: where a solve must start outside non-convex rows."""
         held = {quantity for kernel in self.kernels.row_kernels for quantity in kernel.rows
                 if quantity.order == 0 and quantity in self.screen}
-        return violated(self._values(x), self._bounds) & held if held else frozenset()
+        return self.knot_values.missed(x, self._band) & held if held else frozenset()
 
     def _values(self, x: np.ndarray) -> dict[Quantity, np.ndarray]:
         """Every limited quantity at ``x``, (samples, columns)."""
-        return {c.quantity: value for c, value in zip(self.constraints, self._constraint_values(x))}
-
-    def _constraint_values(self, x: np.ndarray) -> list[np.ndarray]:
-        """Each named constraint's values at ``x``, (samples, columns); the last ``x``'s are kept
-        (a solve checks its screen and reports its limits at the same point)."""
-        key = np.asarray(x, dtype=float).tobytes()
-        if self._last_values is None or self._last_values[0] != key:
-            values = self.report_fn(x)
-            self._last_values = (key, [np.asarray(value).T for value in
-                                       (values if isinstance(values, (list, tuple)) else [values])])
-        return self._last_values[1]
+        return self.knot_values.by_quantity(x)
 
     def _assemble_bounds(self) -> None:
         """lbg/ubg of the full NLP and of the built one (its rows ``rows_in_full``), lbx/ubx."""
@@ -163,8 +155,12 @@ class ConstantAccelerationCollocation:
         self.lbg_full, self.ubg_full = np.concatenate(lows), np.concatenate(highs)
         self.rows_in_full = np.concatenate(present)
         self.lbg, self.ubg = self.lbg_full[self.rows_in_full], self.ubg_full[self.rows_in_full]
+        self._band = self.knot_values.band(self._bounds)
         self.lbx, self.ubx = variable_bounds(self.layout, self.robot.arm_q_indices, self._bounds, self.screen,
                                              self.setup.rig.sample_period_s)
+        # as the solvers take them (a NumPy argument costs a conversion on every call)
+        self.solver_bounds = {name: ca.DM(value) for name, value in
+                              (("lbx", self.lbx), ("ubx", self.ubx), ("lbg", self.lbg), ("ubg", self.ubg))}
 
     # --- the NLP ----------------------------------------------------------------
 
@@ -197,8 +193,9 @@ class ConstantAccelerationCollocation:
         r = ca.repmat(ca.DM(K.parameters), 1, N)
         tau = {"start": K.torque.map(N)(starts), "end": K.torque.map(N)(ends)}
         torque_in = Quantity.ARM_TORQUE in self.screen
+        # one node per point, shared by the torque rows, their transposed products and the Gauss-Newton blocks
         jac_tau = {end: K.mapped_jacobians(K.torque, N, z) for end, z in (("start", starts), ("end", ends))} \
-            if exact and torque_in else {}
+            if exact else {}
         blocks = [kernel_block(kernel, self._present(kernel), {"start": starts, "end": ends}, r, N, exact)
                   for kernel in K.row_kernels]
         steps = K.step.map(N)(starts, ca.repmat(h, 1, N))
@@ -265,7 +262,7 @@ class ConstantAccelerationCollocation:
         self.nlp = {"x": X, "f": objective, "g": g, "p": P}
         self.n_variables, self.n_constraints = X.numel(), self.lbg_full.size
         self.derivatives = None if L.free_time else gauss_newton(
-            self, X, P, g, objective, stages, starts, ends, c_effort * np.sqrt(float(h)),
+            self, X, P, g, objective, stages, jac_tau, c_effort * np.sqrt(float(h)),
             c_smooth * np.sqrt(float(h)), c_attitude * np.sqrt(float(h)), select_start, select_end, select_a)
 
     def _step_transposed(self, point: ca.MX, h: ca.MX, select_start: ca.DM, select_a: ca.DM) -> Transposed:
@@ -284,32 +281,46 @@ class ConstantAccelerationCollocation:
 
     def _add_torque(self, rows: StageRows, value: ca.MX, jacobian: ca.MX | None, selection: ca.DM, point: ca.MX,
                     effort_weight: ca.MX, present: bool) -> None:
-        """The torque rows at ``point`` (present if their limit is screened in), whose reverse
-        sweep also gives the gradient of the effort term ``Σ effort_weight·τ²`` at this point."""
+        """The torque rows at ``point`` (present if their limit is screened in) with the products
+        ``Jᵀ(λ + λ_f·∂effort/∂τ)`` of the effort term ``Σ effort_weight·τ²`` at this point: through
+        the torque Jacobian ``jacobian`` where there is one (the Hessian's function evaluates it
+        for the Gauss-Newton blocks anyway), else, and for the objective's gradient alone, by the
+        torque kernel's reverse sweep."""
         K, n = self.kernels, self.layout.n
         seed = 2 * effort_weight * value
 
-        def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
-            weights = lam_f * seed + lam if lam.numel() > 0 else lam_f * seed
-            return ca.mtimes(selection.T, K.torque_vjp(point, weights))
+        def weights(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            return lam_f * seed + lam if lam.numel() > 0 else lam_f * seed
+
+        def by_reverse_sweep(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+            return ca.mtimes(selection.T, K.torque_vjp(point, weights(lam, lam_f)))
+
+        transposed: Transposed = by_reverse_sweep
+        if jacobian is not None:
+            transposed_jacobian = jacobian.T
+
+            def transposed(lam: ca.MX, lam_f: ca.MX) -> ca.MX:
+                return ca.mtimes(selection.T, ca.mtimes(transposed_jacobian, weights(lam, lam_f)))
         rows.add(value if present else ca.MX(0, 1), -np.inf, np.inf,
                  None if jacobian is None or not present else ca.mtimes(jacobian, selection), transposed, "torque",
-                 full=n, present=np.arange(n) if present else np.zeros(0, dtype=int))
+                 full=n, present=np.arange(n) if present else np.zeros(0, dtype=int), effort=by_reverse_sweep)
 
     def _add_reach(self, final: StageRows, q_last: ca.MX, targets: ca.MX) -> tuple[ca.Function, int] | None:
-        """End-effector position rows at the last knot; their exact curvature (for the Hessian)."""
+        """End-effector position rows at the last knot (the goal's frames' rows of the reach kernel);
+        their exact curvature (for the Hessian) and its rows."""
         if not self.goal.positions:
             return None
-        n = self.layout.n
-        q = ca.MX.sym("q_last", self.layout.nq)
-        expr = ca.vertcat(*[self.kernels.sym.frame_position(frame)(q) for frame in self.goal.positions])
-        reach = ca.Function("reach", [q], [expr])
-        jacobian = ca.Function("reach_jacobian", [q], [ca.horzcat(ca.densify(ca.jacobian(expr, q)),
-                                                                  ca.MX.zeros(expr.numel(), 2 * n))])
-        lam = ca.MX.sym("lam_reach", expr.numel())
-        curvature = ca.Function("reach_curvature", [q, lam], [ca.densify(ca.hessian(ca.dot(lam, expr), q)[0])])
-        final.add(reach(q_last) - targets, 0.0, 0.0, jacobian(q_last))
-        return curvature, int(expr.numel())
+        K, L = self.kernels, self.layout
+        others = [frame for frame in self.goal.positions if frame not in K.reach_frames]
+        if others:
+            raise ValueError(f"goal positions for {others}: only the end effectors {list(K.reach_frames)} have them")
+        rows = [3 * K.reach_frames.index(frame) + i for frame in self.goal.positions for i in range(3)]
+        size = K.reach.size1_out(0)
+        jacobian = ca.densify(K.reach.jacobian()(q_last, ca.MX(size, 1)))[rows, :]
+        final.add(K.reach(q_last)[rows] - targets, 0.0, 0.0, ca.horzcat(jacobian, ca.MX.zeros(len(rows), 2 * L.n)))
+        q, lam = ca.MX.sym("q_last", L.nq), ca.MX.sym("lam_reach", len(rows))
+        embed = sparse_ones(size, len(rows), rows, range(len(rows)))
+        return ca.Function("reach_curvature", [q, lam], [K.reach_curvature(q, ca.mtimes(embed, lam))]), len(rows)
 
     def _named_constraints(self, X: ca.MX) -> list[NamedConstraint]:
         """Every limit of the table as (rows, samples) of the decision ``X``, whatever the screen:
@@ -321,7 +332,8 @@ class ConstantAccelerationCollocation:
         r = ca.repmat(ca.DM(K.parameters), 1, N)
         evaluated = {Quantity.ARM_TORQUE: (K.torque_rows[Quantity.ARM_TORQUE], tau)}
         for kernel in K.row_kernels:
-            values = [kernel.value.map(N)(z, r) for z in (traj.starts, traj.ends)]
+            ends = traj.ends if kernel.n_interval else traj.ends[:, -1]     # knot rows only: the last knot
+            values = [kernel.value.map(N)(traj.starts, r), kernel.value.map(ends.size2())(ends, r[:, :ends.size2()])]
             evaluated.update({quantity: (part, values) for quantity, part in kernel.rows.items()})
         decision = {Quantity.ARM_POSITION: traj.Q[self.robot.arm_q_indices.tolist(), :], Quantity.ARM_SPEED: traj.V}
         named = []
@@ -346,9 +358,8 @@ class ConstantAccelerationCollocation:
 
     def limit_reports(self, x: np.ndarray) -> tuple[LimitReport, ...]:
         """The worst value of every named constraint at the decision ``x``."""
-        return tuple(worst_of(c.name, c.unit, value, c.lower[None, :], c.upper[None, :], c.labels)
-                     for c, value in zip(self.constraints, self._constraint_values(x)))
+        return self.knot_values.reports(x)
 
     def full_velocities(self, Q: np.ndarray, V_arm: np.ndarray) -> np.ndarray:
         """Velocities (N+1, nv) at the knots: the base's from zero momentum."""
-        return np.array(self.kernels.velocity.map(Q.shape[0])(Q.T, V_arm.T)).T
+        return np.array(self._velocity(Q.T, V_arm.T)).T
