@@ -198,11 +198,10 @@ class CollisionScene:
         """Centres (K, nw, 3) m, rotations (K, nw, 3, 3) taking +z along each wire, and half
         lengths (K, nw) m of the wires, gimbal to suspension point, at the scene configurations x."""
         model, data = self.combined, self.combined.createData()
-        frames = [frame for pair in self._ends for frame in pair]
-        rows = []
-        for xk in x:   # the joints' placements and only the wire ends' frames: half the time of all frames
+        frames, rows = [frame for pair in self._ends for frame in pair], []
+        for xk in x:   # the joints and the wire ends' frames only, a row a sample: 3/4 of the time of all frames
             pin.forwardKinematics(model, data, xk)
-            rows.append([pin.updateFramePlacement(model, data, frame).translation for frame in frames])
+            rows.append(np.concatenate([pin.updateFramePlacement(model, data, frame).translation for frame in frames]))
         ends = np.array(rows).reshape(len(x), len(self._ends), 2, 3)
         span = ends[:, :, 1] - ends[:, :, 0]
         length = np.linalg.norm(span, axis=-1)
@@ -224,15 +223,15 @@ class CollisionScene:
             request.enable_signed_distance = True
         wires = [self.scene.geometryObjects[i].geometry for i in self._wire_objects]
         results = list(scene_data.distanceResults)  # proxies of the results, read after each update
-        values = np.empty((len(q), len(self._columns)))
-        for k, xk in enumerate(x):
+        placements, rows = scene_data.oMg, []
+        for xk, rotation, centre, half_length in zip(x, rotations, centres, half_lengths.tolist()):
             pin.updateGeometryPlacements(model, data, self.scene, scene_data, xk)
             for w, (index, capsule) in enumerate(zip(self._wire_objects, wires)):
-                scene_data.oMg[index] = pin.SE3(rotations[k, w], centres[k, w])
-                capsule.halfLength = half_lengths[k, w]
+                placements[index] = pin.SE3(rotation[w], centre[w])
+                capsule.halfLength = half_length[w]
             pin.computeDistances(self.scene, scene_data)
-            values[k] = [result.min_distance for result in results]
-        return self._per_family(values)
+            rows.append([result.min_distance for result in results])
+        return self._per_family(np.array(rows).reshape(len(q), len(self._columns)))
 
     def _per_family(self, values: np.ndarray) -> Distances:
         """Shape-pair values (K, shape pairs) → the least per body pair, split by family."""

@@ -1,61 +1,48 @@
-"""Independent simulations side by side: a background thread that runs them while the caller works on.
+"""Independent jobs on a second core: forked processes that run them while the caller works on.
 
-The compiled simulation kernels run without the GIL (:mod:`dynamics.simulate.compiled_loop`),
-so a replay on the rig in a second thread takes a second core while the first computes
-something else (the verification's exact collision distances, the next replay).  Each
-simulation binds its own buffers and models' data; the kernels are loaded once per process
-under a lock.  Results do not depend on the number of threads: each task is the same call.
+A job is a callable without arguments (a closure over the caller's data: a replay on the rig, a
+figure).  The jobs run in processes forked once they are known, so each child starts at once
+with the models, kernels and data in memory and only the job's value travels back (pickled:
+keep it small).  Threads would not do: the collision distances and the replays' Python between
+kernel calls hold the GIL, and two threads took as long as one.  Values do not depend on where
+a job ran: each is the same call.
 
-``SPACEBED_THREADS`` (an integer from 1 to 64) sets the threads a verification uses; default: two where
-this process may run on two or more CPUs, else one (everything then runs in the caller's
-thread, in the order submitted).  A sweep's sandboxes set it to 1: their workers already
-fill the cores.
+``SPACEBED_THREADS`` (an integer from 1 to 64) sets the processes working at once, the caller
+included; default: two where this process may run on two or more CPUs, else one (the jobs then
+run in the caller, in order, when submitted).  A sweep's sandboxes set it to 1: their workers
+already fill the cores.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_EXCEPTION, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
-from typing import ParamSpec, Protocol, TypeVar
+from multiprocessing import get_context
+from typing import Any, TypeVar
 
 from planner.errors import InputError
 
 THREADS_ENV = "SPACEBED_THREADS"
-"""Environment variable: the threads a verification's simulations use (≥ 1)."""
+"""Environment variable: the processes working at once on independent jobs (≥ 1)."""
 
 DEFAULT_THREADS = 2
-"""Threads used where ``SPACEBED_THREADS`` is unset and the process may use that many CPUs."""
+"""Processes used where ``SPACEBED_THREADS`` is unset and this process may use that many CPUs."""
 
 MAX_THREADS = 64
-"""Most threads ``SPACEBED_THREADS`` may ask for (a verification has at most ten replays to share out)."""
+"""Most processes ``SPACEBED_THREADS`` may ask for."""
 
-P = ParamSpec("P")
 T = TypeVar("T")
 
-
-class Lanes(Protocol):
-    """Where tasks are submitted: ``submit(fn, *args, **kwargs)`` returns a future of its value."""
-
-    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]: ...
-
-
-class _InCaller:
-    """Runs each task at once in the caller's thread (one thread)."""
-
-    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
-        future: Future[T] = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as error:  # re-raised by result(), in the caller, like a thread's error
-            future.set_exception(error)
-        return future
+_jobs: Sequence[Callable[[], Any]] = ()
+"""The jobs of the running :func:`forked`, which its forked processes inherit (a closure cannot be
+pickled to a process, an index can)."""
 
 
 def threads() -> int:
-    """The threads a verification uses: ``SPACEBED_THREADS``, else min(2, the CPUs this process
-    may run on); InputError for a value that is not an integer from 1 to MAX_THREADS."""
+    """The processes working at once: ``SPACEBED_THREADS``, else min(2, the CPUs this process may
+    run on); InputError for a value that is not an integer from 1 to MAX_THREADS."""
     given = os.environ.get(THREADS_ENV, "").strip()
     if not given:
         return min(DEFAULT_THREADS, len(os.sched_getaffinity(0)))
@@ -65,20 +52,60 @@ def threads() -> int:
         count = 0
     if not 1 <= count <= MAX_THREADS:
         raise InputError(f"environment variable {THREADS_ENV} = {given[:80]!r}: allowed an integer from 1 to "
-                         f"{MAX_THREADS} (the threads a verification's simulations use), or unset")
+                         f"{MAX_THREADS} (the processes working at once on a run's replays and figures), or unset")
     return count
 
 
-@contextmanager
-def lanes() -> Iterator[Lanes]:
-    """Background threads (``threads() - 1``, the caller being one more) to submit independent
-    simulations to; on leaving, tasks not yet started are cancelled and running ones awaited."""
-    count = threads()
-    if count == 1:
-        yield _InCaller()
-        return
-    pool = ThreadPoolExecutor(max_workers=count - 1, thread_name_prefix="spacebed-simulation")
+def _run(index: int) -> Any:
+    """Job ``index`` of :data:`_jobs`, in a forked process."""
+    return _jobs[index]()
+
+
+def _done(job: Callable[[], T]) -> Future[T]:
+    """The future of ``job`` run now, here (its error kept for ``result()``, as a process's is)."""
+    future: Future[T] = Future()
     try:
-        yield pool
+        future.set_result(job())
+    except Exception as error:
+        future.set_exception(error)
+    return future
+
+
+@contextmanager
+def forked(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> Iterator[list[Future[T]]]:
+    """The futures of ``jobs``, in order, run by ``processes - 1`` forked processes (default
+    :func:`threads`; one: run here, in order, before the body) while the body of the ``with``
+    runs.  On leaving, jobs not started are cancelled and the started ones awaited, so nothing a
+    job writes comes after; a process that dies gives BrokenProcessPool from ``result()``."""
+    global _jobs
+    count = threads() if processes is None else processes
+    if count == 1 or not jobs:
+        yield [_done(job) for job in jobs]
+        return
+    if _jobs:
+        raise RuntimeError("planner.lanes.forked: already running jobs in this process")
+    _jobs = jobs
+    try:
+        with ProcessPoolExecutor(min(count - 1, len(jobs)), mp_context=get_context("fork")) as pool:
+            futures = [pool.submit(_run, index) for index in range(len(jobs))]
+            try:
+                yield futures
+            finally:   # after an error or an interrupt, the jobs not started are not (the pool waits for the rest)
+                for future in futures:
+                    future.cancel()
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        _jobs = ()
+
+
+def in_processes(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> list[T]:
+    """The values of ``jobs``, in order, computed by :func:`forked` processes (``processes`` of them
+    in all: the caller waits).  The first job in order that raised raises again here, with its type,
+    after every started job has ended (the others are not started, nor after an interrupt)."""
+    count = threads() if processes is None else processes
+    with forked(jobs, count + 1 if count > 1 else 1) as futures:
+        wait(futures, return_when=FIRST_EXCEPTION)   # then leaving cancels the jobs not started
+    for future in futures:
+        error = None if future.cancelled() else future.exception()
+        if error is not None:
+            raise error
+    return [future.result() for future in futures]

@@ -18,7 +18,10 @@ grid on what each run's motors apply and what each run does, ``ground_fidelity``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -28,7 +31,7 @@ from dynamics.outcome import Outcome, Status
 from dynamics.simulate import GroundResult, RigValues, SimulationResult, TorqueSeries, simulate_ground, simulate_space
 from dynamics.simulate.inputs import TorqueCallable
 from planner.compensation import rig_feedforward
-from planner.lanes import lanes
+from planner.lanes import forked
 from planner.limits import COLLISION_QUANTITIES, Quantity, Stage, limits_for
 from planner.plan import LimitReport, Plan, worst_of
 from planner.rig import RigSchedule
@@ -126,17 +129,23 @@ def ee_positions(setup: Setup, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _collision_observations(setup: Setup, planned: Samples, fine: RigSchedule,
-                            ground: GroundResult) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
-    """The exact distances (coal) of each collision family along the plan (its rig schedule's
-    suspension arms) and along the ground run, (2K, pairs) m, where the robot has pairs."""
+def _distances(setup: Setup, q: np.ndarray, suspension_q: np.ndarray) -> dict[str, np.ndarray]:
+    """The exact distances (coal) of each collision family, (K, pairs) m, at ``q`` (K, nq) with the
+    suspension arms at ``suspension_q`` (K, 4·ns); empty where the robot has no pairs."""
     if not any(setup.collision.labels(quantity.key) for quantity in COLLISION_QUANTITIES):
         return {}
     scene = CollisionScene(setup.robot, setup.arms, setup.rig, setup.collision)
-    along_plan = scene.distances(planned.q, fine.suspension_q)
-    on_ground = scene.distances(ground.q, ground.suspension_q)
+    return {family: values for family, (values, _) in scene.distances(q, suspension_q).items()}
+
+
+def _collision_observations(along_plan: dict[str, np.ndarray], on_ground: dict[str, np.ndarray], fine: RigSchedule,
+                            ground: GroundResult) -> dict[Quantity, tuple[np.ndarray, np.ndarray]]:
+    """Each collision family's distances along the plan (its rig schedule's suspension arms) and
+    along the ground run, (2K, pairs) m, where the robot has pairs."""
+    if not along_plan:
+        return {}
     times = np.concatenate([fine.t, ground.t])
-    return {quantity: (np.vstack([along_plan[quantity.key][0], on_ground[quantity.key][0]]), times)
+    return {quantity: (np.vstack([along_plan[quantity.key], on_ground[quantity.key]]), times)
             for quantity in COLLISION_QUANTITIES}
 
 
@@ -171,10 +180,9 @@ Misses = dict[str, tuple[np.ndarray, np.ndarray]]
 """Per limit, how far each column went below its lower and above its upper bound (≥ 0), in its unit."""
 
 
-def _limits(setup: Setup, planned: Samples, space: SimulationResult, ground: GroundResult, fine: RigSchedule,
-            ee_distance: np.ndarray) -> tuple[list[LimitReport], Misses]:
-    observed = _observations(setup, space, ground, fine, ee_distance) | _collision_observations(setup, planned, fine,
-                                                                                                ground)
+def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: RigSchedule, ee_distance: np.ndarray,
+            collisions: dict[Quantity, tuple[np.ndarray, np.ndarray]]) -> tuple[list[LimitReport], Misses]:
+    observed = _observations(setup, space, ground, fine, ee_distance) | collisions
     reports, misses = [], {}
     for entry in limits_for(Stage.VERIFY, setup):
         values, times = observed[entry.quantity]
@@ -214,21 +222,28 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
                                schedule=schedule, record_every=record_every, rig_values=truth)
 
     arm_q = robot.arm_q_indices
-    with lanes() as side:   # the replays that nothing here waits for run beside the rest (planner.lanes)
-        space_run = side.submit(simulate_space, robot, _controlled(setup, planned, tau_plan, tracking), span, q0, v0,
-                                dt=step)
-        uncompensated_run = side.submit(on_rig, tau_plan, record_every=EE_EVERY)
+    # what gives few numbers runs beside the rest, in two rounds (planner.lanes): first what needs the plan only
+    plan_only: list[Callable[[], Any]] = [partial(_distances, setup, planned.q, fine.suspension_q),
+                                          partial(on_rig, tau_plan, EE_EVERY)]
+    with forked(plan_only) as first:
+        space = simulate_space(robot, _controlled(setup, planned, tau_plan, tracking), span, q0, v0, dt=step)
         feedforward = rig_feedforward(setup, t, tau_plan.tau, middle.a[:, robot.arm_v_indices], q0, v0)
-        rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
-        corner_runs = {name: side.submit(on_rig, rig_series, EE_EVERY, truth) for name, truth in rig_corners(setup)}
+        along_plan: dict[str, np.ndarray] = first[0].result()
+        uncompensated: GroundResult = first[1].result()
+    rig_series = TorqueSeries(t[:-1], feedforward.tau_rig)
+    corners = list(rig_corners(setup))
+
+    def error_on_rig(truth: RigValues) -> float:   # rad, of the rig's motor schedule on this rig from the space run
+        return _joint_error(arm_q, space, on_rig(rig_series, EE_EVERY, truth))
+    with forked([partial(error_on_rig, truth) for _, truth in corners]) as errors:
         ground = feedforward.ground if not tracking and schedule is None else \
             on_rig(_controlled(setup, planned, rig_series, tracking))
-        space = space_run.result()
         ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
         ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
-        reports, misses = _limits(setup, planned, space, ground, fine, ee_distance)
-        corners = {name: _joint_error(arm_q, space, run.result()) for name, run in corner_runs.items()}
-        uncompensated = uncompensated_run.result()
+        collisions = _collision_observations(along_plan, _distances(setup, ground.q, ground.suspension_q), fine,
+                                             ground)
+        reports, misses = _limits(setup, space, ground, fine, ee_distance, collisions)
+        corner_error = {name: error.result() for (name, _), error in zip(corners, errors, strict=True)}
     limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
@@ -237,7 +252,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:, arm_q] - ground.q[:, arm_q]).max()),
         "max_ee_error_space_vs_ground_m": float(ee_distance.max()),
         "max_joint_error_space_vs_ground_uncompensated_rad": _joint_error(arm_q, space, uncompensated),
-        "worst_case_joint_error_space_vs_ground_rad": max(corners.values(), default=0.0),
+        "worst_case_joint_error_space_vs_ground_rad": max(corner_error.values(), default=0.0),
         "max_rig_feedforward_Nm": float(feedforward.extra_torque_Nm.max()),
         "base_attitude_drift_rad": drift,
         "planned_base_attitude_drift_rad": planned_drift,
@@ -248,5 +263,5 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
     return Verification(status=Status.FAILED if problems else Status.OK, limits=limits, fidelity=fidelity, t=t,
                         q_plan=planned.q[:, arm_q], q_space=space.q[:, arm_q], q_ground=ground.q[:, arm_q],
-                        tau_rig=feedforward.tau_rig, corner_errors=corners, misses=misses, space=space,
+                        tau_rig=feedforward.tau_rig, corner_errors=corner_error, misses=misses, space=space,
                         ground=ground, message=message)

@@ -244,22 +244,3 @@ def test_compiled_ground_kernels_load_in_a_new_process_without_building_their_gr
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
 
-
-def test_a_kernel_called_through_its_library_entry_gives_what_casadi_gives():
-    """The C entry point called directly (ctypes, the GIL released) computes the same states as
-    CasADi's own call of the same loaded kernel."""
-    from dynamics.simulate.compiled_loop import KernelCall
-    from dynamics.simulate.kernels import space_kernels
-
-    robot = space_robot()
-    kernels = space_kernels(robot)
-    direct, through_casadi = KernelCall(kernels.chunk, kernels.library), KernelCall(kernels.chunk)
-    rng = np.random.default_rng(3)
-    x0 = np.concatenate([dual_arm_start(robot), 0.1 * rng.standard_normal(robot.model.nv)])
-    tau = rng.standard_normal(direct.input("tau").shape)
-    for call in (direct, through_casadi):
-        call.input("x0")[0] = x0
-        call.input("tau")[...] = tau
-        call.input("dt")[...] = 1e-3
-    np.testing.assert_array_equal(direct.run()[0], through_casadi.run()[0])
-    assert np.all(np.isfinite(direct.outputs[0])) and np.any(direct.outputs[0][-1] != x0)

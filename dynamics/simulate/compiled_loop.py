@@ -1,20 +1,15 @@
-"""The ``"compiled"`` backend's time loop: compiled kernels called through their C entry points.
+"""The ``"compiled"`` backend's time loop: compiled kernels called through CasADi's buffers.
 
 A kernel (:mod:`dynamics.simulate.kernels`) is a compiled library loaded with
 ``casadi.external``; :class:`KernelCall` binds NumPy arrays to its inputs and outputs
-once and calls the library's C entry point through ctypes, so a call is one trigger with
-no conversion (a plain CasADi call from Python costs 20-50 µs, more than a 10-step chunk
-of the space robot computes) and without the GIL (CasADi's ``Function.buffer()`` holds it:
-two simulations in two threads ran one after the other).  :func:`run_kernels` steps a
-simulation chunk by chunk and records it (in space; on the ground with a torque callable,
-one step a call).
+once (``Function.buffer()``), so a call is one trigger with no conversion (a plain
+CasADi call from Python costs 20-50 µs, more than a 10-step chunk of the space robot
+computes).  :func:`run_kernels` steps a simulation chunk by chunk and records it (in space;
+on the ground with a torque callable, one step a call).
 """
 
 from __future__ import annotations
 
-import ctypes
-import pathlib
-import weakref
 from collections.abc import Callable
 
 import casadi as ca
@@ -25,78 +20,27 @@ from dynamics.simulate.layout import StateLayout
 from dynamics.simulate.results import Recorder, non_finite_message
 
 
-class _LibraryEntry:
-    """A compiled function called through its C entry point in the shared library (ctypes), with
-    the argument pointers bound once; ctypes releases the GIL for the call, so simulations in
-    other threads run meanwhile."""
-
-    def __init__(self, function: ca.Function, library: pathlib.Path, inputs: list[np.ndarray],
-                 outputs: list[np.ndarray]):
-        self._library = ctypes.CDLL(str(library))   # the handle casadi.external holds: loaded once
-        name = function.name()
-        sizes = (ctypes.c_int64 * 4)()
-        getattr(self._library, f"{name}_work")(*[ctypes.byref(sizes, 8 * i) for i in range(4)])
-        n_arg, n_res, n_iw, n_w = sizes
-        loaded = [function.sz_arg(), function.sz_res(), function.sz_iw(), function.sz_w()]  # its wrapper's: ≥
-        if not (len(inputs) <= n_arg <= loaded[0] and len(outputs) <= n_res <= loaded[1] and n_iw <= loaded[2]
-                and n_w <= loaded[3]):   # a casadi_int of another width would read as other sizes
-            raise RuntimeError(f"{library}: {name}_work gives work sizes {list(sizes)}, casadi.external {loaded}")
-        self._entry = getattr(self._library, name)
-        self._entry.restype = ctypes.c_int
-        self._entry.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        self._arg = (ctypes.c_void_p * max(n_arg, 1))(*[a.ctypes.data for a in inputs])
-        self._res = (ctypes.c_void_p * max(n_res, 1))(*[a.ctypes.data for a in outputs])
-        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
-        self._w = np.zeros(max(n_w, 1))
-        getattr(self._library, f"{name}_incref")()
-        self._mem = int(getattr(self._library, f"{name}_checkout")())
-        weakref.finalize(self, _release, self._library, name, self._mem)
-
-    def __call__(self) -> int:
-        return int(self._entry(self._arg, self._res, self._iw.ctypes.data, self._w.ctypes.data, self._mem))
-
-
-def _release(library: ctypes.CDLL, name: str, mem: int) -> None:
-    getattr(library, f"{name}_release")(mem)
-    getattr(library, f"{name}_decref")()
-
-
-class _BufferEntry:
-    """A CasADi function called through ``Function.buffer()`` (any function, the GIL held)."""
-
-    def __init__(self, function: ca.Function, inputs: list[np.ndarray], outputs: list[np.ndarray]):
-        self._buffer, self._trigger = function.buffer()
-        # casadi 3.8's stub lists the byte size as an argument; the binding takes it from the buffer.
-        for i, array in enumerate(inputs):
-            self._buffer.set_arg(i, array.data)  # type: ignore[call-arg]
-        for i, array in enumerate(outputs):
-            self._buffer.set_res(i, array.data)  # type: ignore[call-arg]
-
-    def __call__(self) -> int:
-        self._trigger()
-        return int(self._buffer.ret())
-
-
 class KernelCall:
     """Buffers of one caller of a compiled kernel (dense inputs and outputs).
 
     ``inputs[i]`` and ``outputs[i]`` are NumPy arrays stored transposed, shape (columns,
     rows) in C order, i.e. CasADi's column-major layout: a state trajectory output
     (nx, m) reads as ``outputs[0][j]``, the state after step j + 1.  Write the inputs in
-    place, call :meth:`run`, read the outputs (overwritten by the next run).  ``library``:
-    the shared library ``function`` was loaded from, whose C entry point is then called
-    directly (the GIL released); without it, CasADi's function buffer.
+    place, call :meth:`run`, read the outputs (overwritten by the next run).
     """
 
-    def __init__(self, function: ca.Function, library: pathlib.Path | None = None):
+    def __init__(self, function: ca.Function):
         self.name = function.name()
         self._names_in = function.name_in()
         self._names_out = function.name_out()
         self.inputs = [np.zeros((function.size2_in(i), function.size1_in(i))) for i in range(function.n_in())]
         self.outputs = [np.zeros((function.size2_out(i), function.size1_out(i))) for i in range(function.n_out())]
-        self._call: _LibraryEntry | _BufferEntry = (_BufferEntry(function, self.inputs, self.outputs)
-                                                    if library is None else
-                                                    _LibraryEntry(function, library, self.inputs, self.outputs))
+        self._buffer, self._trigger = function.buffer()
+        # casadi 3.8's stub lists the byte size as an argument; the binding takes it from the buffer.
+        for i, array in enumerate(self.inputs):
+            self._buffer.set_arg(i, array.data)  # type: ignore[call-arg]
+        for i, array in enumerate(self.outputs):
+            self._buffer.set_res(i, array.data)  # type: ignore[call-arg]
 
     def input(self, name: str) -> np.ndarray:
         """The buffer of the input ``name``."""
@@ -112,9 +56,9 @@ class KernelCall:
 
     def run(self) -> list[np.ndarray]:
         """Evaluate the kernel on :attr:`inputs`; returns :attr:`outputs`."""
-        status = self._call()
-        if status != 0:
-            raise RuntimeError(f"compiled kernel {self.name} returned error {status}")
+        self._trigger()
+        if self._buffer.ret() != 0:
+            raise RuntimeError(f"compiled kernel {self.name} returned error {self._buffer.ret()}")
         return self.outputs
 
 

@@ -14,8 +14,6 @@ is stepped one step per call, the reference measured through the ``observe`` ker
 
 from __future__ import annotations
 
-import pathlib
-
 import casadi as ca
 import numpy as np
 
@@ -90,13 +88,13 @@ class _BlockCall:
     """The buffers of a block kernel of ``count`` samples, by name (views that each call refills),
     and of ``observe``, the kernel observing its states (None: no recorded step inside a sample)."""
 
-    def __init__(self, function: ca.Function, count: int, observe: ca.Function | None, library: pathlib.Path):
-        self.call = KernelCall(function, library)
+    def __init__(self, function: ca.Function, count: int, observe: ca.Function | None):
+        self.call = KernelCall(function)
         self.inputs = {name: self.call.input(name) for name in BLOCK_INPUTS}
         self.states, self.last_rate = self.call.output("x"), self.call.output("last_rate")
         self.taken = [self.call.output(name) for name in REFERENCE_OUTPUTS]
         self.seen = observed(self.call, count)
-        self.observer = None if observe is None else KernelCall(observe, library)
+        self.observer = None if observe is None else KernelCall(observe)
         self.inside = None if self.observer is None else observed(self.observer, self.states.shape[0], _ROW_OUTPUTS)
 
 
@@ -109,8 +107,8 @@ class _Blocks:
         self.schedule, self.recorder, self.rows = schedule, recorder, _Rows(rhs)
         inside = recorder.every % kernels.steps != 0
         self.calls = {kernels.samples: _BlockCall(kernels.block, kernels.samples,
-                                                  kernels.observe_block if inside else None, kernels.library),
-                      1: _BlockCall(kernels.sample, 1, kernels.observe_sample if inside else None, kernels.library)}
+                                                  kernels.observe_block if inside else None),
+                      1: _BlockCall(kernels.sample, 1, kernels.observe_sample if inside else None)}
         self.measured = not rhs.ideal and schedule is None
         for bound in self.calls.values():
             bound.inputs["dt"][...] = dt
@@ -220,7 +218,7 @@ def _run_steps(kernels: GroundKernels, rhs: GroundRhs, timeline: RigTimeline, to
                grid: np.ndarray, x: np.ndarray, dt: float, schedule: SuspensionSchedule | None, recorder: Recorder,
                per_sample: int) -> str:
     """:func:`run_ground_kernels` with a torque callable: one compiled step per call."""
-    runner, observer = KernelCall(kernels.step, kernels.library), KernelCall(kernels.observe, kernels.library)
+    runner, observer = KernelCall(kernels.step), KernelCall(kernels.observe)
 
     def use_values() -> None:
         for call in (runner, observer):

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import hashlib
 import pathlib
-import threading
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -71,13 +70,11 @@ _MODULES = ("dynamics.simulate", "dynamics.symbolic", "dynamics.suspension", "dy
 @dataclass(frozen=True)
 class SpaceKernels:
     """``chunk``: (x0 (nx,), tau (n_arm, steps), dt) -> x (nx, steps), the states after each
-    step; ``step``: the same for one step.  Compiled, loaded with ``casadi.external`` from
-    ``library``."""
+    step; ``step``: the same for one step.  Compiled, loaded with ``casadi.external``."""
 
     chunk: ca.Function
     step: ca.Function
     steps: int
-    library: pathlib.Path
 
 
 @dataclass(frozen=True)
@@ -100,7 +97,6 @@ class GroundKernels:
       as :meth:`dynamics.simulate.numeric.RobotDynamics.momentum_and_energy`.  The same for
       both modes.  ``observe_block``: the same for the ``steps·samples`` states (nx, steps·samples)
       of a ``block``; ``observe_sample``: for the ``steps`` states of a ``sample``.
-    - ``library``: the shared library they are loaded from.
     """
 
     block: ca.Function
@@ -111,7 +107,6 @@ class GroundKernels:
     observe_sample: ca.Function
     steps: int
     samples: int
-    library: pathlib.Path
 
 
 Kernels = TypeVar("Kernels", SpaceKernels, GroundKernels)
@@ -129,9 +124,9 @@ def available(build: Callable[[], Kernels]) -> Kernels | None:
 
 
 def _library(tag: str, key: str, build: Callable[[], dict[str, ca.Function]],
-             cache_dir: pathlib.Path | None) -> tuple[dict[str, ca.Function], pathlib.Path]:
+             cache_dir: pathlib.Path | None) -> dict[str, ca.Function]:
     """The kernels ``build`` makes (role: function), compiled into one cached library and
-    loaded, and that library; found by their recipe (the fingerprint ``key`` and the source of :data:`_MODULES`)
+    loaded, found by their recipe (the fingerprint ``key`` and the source of :data:`_MODULES`)
     without calling ``build`` where the library exists; their inputs must be dense (buffers)."""
     recipe = recipe_key([key], _MODULES, _OPT)
     found = read_recipe(tag, recipe, cache_dir)
@@ -149,7 +144,7 @@ def _library(tag: str, key: str, build: Callable[[], dict[str, ca.Function]],
         names = {role: fun.name() for role, fun in functions.items()}
         write_recipe(tag, recipe, {tag: path}, {"roles": names}, cache_dir)
     try:
-        return {role: ca.external(name, str(path)) for role, name in names.items()}, pathlib.Path(path)
+        return {role: ca.external(name, str(path)) for role, name in names.items()}
     except RuntimeError as error:
         raise CompileError(f"cannot load {', '.join(names.values())} from {path}: {error}") from error
 
@@ -191,26 +186,24 @@ def _space_rate(robot: RobotModel) -> ca.Function:
 
 
 _KERNELS: dict[str, SpaceKernels | GroundKernels] = {}
-_BUILDING = threading.Lock()
-"""Held while kernels are found or built, so that simulations started in several threads build
-(and compile) each kernel once."""
 
 
 def space_kernels(robot: RobotModel, cache_dir: pathlib.Path | None = None) -> SpaceKernels:
     """Compiled RK4 kernels of :func:`dynamics.simulate.simulate_space` for ``robot``;
     raises :class:`dynamics.errors.CompileError` where gcc is missing or fails."""
     key = "space:" + _model_fingerprint(robot.model) + repr(tuple(robot.arm_v_indices)) + str(robot.floating)
-    tag = f"space_{_short(key)}"
+    kernels = _KERNELS.get(key)
+    if not isinstance(kernels, SpaceKernels):
+        tag = f"space_{_short(key)}"
 
-    def build() -> dict[str, ca.Function]:
-        rate = _space_rate(robot)
-        return {"chunk": rk4_chunk(rate, robot.floating, SPACE_CHUNK_STEPS, tag),
-                "step": rk4_chunk(rate, robot.floating, 1, tag)}
-
-    def load() -> SpaceKernels:
-        found, library = _library(tag, key + repr(SPACE_CHUNK_STEPS), build, cache_dir)
-        return SpaceKernels(chunk=found["chunk"], step=found["step"], steps=SPACE_CHUNK_STEPS, library=library)
-    return _kept(key, SpaceKernels, load)
+        def build() -> dict[str, ca.Function]:
+            rate = _space_rate(robot)
+            return {"chunk": rk4_chunk(rate, robot.floating, SPACE_CHUNK_STEPS, tag),
+                    "step": rk4_chunk(rate, robot.floating, 1, tag)}
+        found = _library(tag, key + repr(SPACE_CHUNK_STEPS), build, cache_dir)
+        kernels = SpaceKernels(chunk=found["chunk"], step=found["step"], steps=SPACE_CHUNK_STEPS)
+        _KERNELS[key] = kernels
+    return kernels
 
 
 def ground_kernels(robot: RobotModel, rig: RigParams, arms: Sequence[SuspensionArm], ideal: bool, steps: int,
@@ -225,33 +218,23 @@ def ground_kernels(robot: RobotModel, rig: RigParams, arms: Sequence[SuspensionA
                  + "".join(_model_fingerprint(arm.model) + repr((arm.params.geometry_m, arm.mount, arm.name))
                            for arm in arms))
     key = structure + repr((prescribed, steps, BLOCK_SAMPLES))
-    tag = f"ground_{_short(key)}"
+    kernels = _KERNELS.get(key)
+    if not isinstance(kernels, GroundKernels):
+        tag = f"ground_{_short(key)}"
 
-    def build() -> dict[str, ca.Function]:
-        rate, observe = ground_functions(robot, rig.gravity_m_s2, rig.suspension_height_m, arms, ideal,
-                                         prescribed, tag)
-        chunk = rk4_chunk(rate, robot.floating, steps, tag)
-        return {"block": sample_block(chunk, observe, steps, BLOCK_SAMPLES, tag),
-                "sample": sample_block(chunk, observe, steps, 1, tag),
-                "step": rk4_chunk(rate, robot.floating, 1, tag), "observe": observe,
-                "observe_block": _mapped(observe, steps * BLOCK_SAMPLES),
-                "observe_sample": _mapped(observe, steps)}
-
-    def load() -> GroundKernels:
-        found, library = _library(tag, key, build, cache_dir)
-        return GroundKernels(**found, steps=steps, samples=BLOCK_SAMPLES, library=library)
-    return _kept(key, GroundKernels, load)
-
-
-def _kept(key: str, kind: type[Kernels], load: Callable[[], Kernels]) -> Kernels:
-    """The process's kernels of ``key``, loaded (or compiled) by ``load`` on first use, once even
-    when simulations in several threads ask at the same time."""
-    with _BUILDING:
-        kernels = _KERNELS.get(key)
-        if not isinstance(kernels, kind):
-            kernels = load()
-            _KERNELS[key] = kernels
-        return kernels
+        def build() -> dict[str, ca.Function]:
+            rate, observe = ground_functions(robot, rig.gravity_m_s2, rig.suspension_height_m, arms, ideal,
+                                             prescribed, tag)
+            chunk = rk4_chunk(rate, robot.floating, steps, tag)
+            return {"block": sample_block(chunk, observe, steps, BLOCK_SAMPLES, tag),
+                    "sample": sample_block(chunk, observe, steps, 1, tag),
+                    "step": rk4_chunk(rate, robot.floating, 1, tag), "observe": observe,
+                    "observe_block": _mapped(observe, steps * BLOCK_SAMPLES),
+                    "observe_sample": _mapped(observe, steps)}
+        found = _library(tag, key, build, cache_dir)
+        kernels = GroundKernels(**found, steps=steps, samples=BLOCK_SAMPLES)
+        _KERNELS[key] = kernels
+    return kernels
 
 
 def _mapped(observe: ca.Function, count: int) -> ca.Function:

@@ -45,7 +45,7 @@ def simulate_space(robot: RobotModel, tau: TorqueCallable | TorqueSeries, t_span
     found = kernels.available(lambda: kernels.space_kernels(robot)) if backend == "compiled" else None
     if found is not None:
         series = tau.on_grid(grid, found.steps) if isinstance(tau, TorqueSeries) else None
-        runner = KernelCall(found.chunk if series is not None else found.step, found.library)
+        runner = KernelCall(found.chunk if series is not None else found.step)
         return recorder.result(run_kernels(runner, grid, x, dt, torque, series, layout, recorder), robot)
 
     def rate(t: float, state: np.ndarray, tau_arm: np.ndarray) -> np.ndarray:

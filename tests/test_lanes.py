@@ -1,0 +1,111 @@
+"""planner.lanes: jobs in forked processes give their values in order and their errors with their own type
+once every started job has ended; the verification with its replays beside it is the one in one process;
+SPACEBED_THREADS checked as input."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.certification import certify
+from planner.cli import main
+from planner.errors import InputError, ScenarioError
+from planner.lanes import MAX_THREADS, THREADS_ENV, forked, in_processes, threads
+from planner.pipeline import build_ocp, make_setup
+from planner.problem import load_scenario
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _raise(error: Exception, *_args: object) -> None:
+    raise error
+
+
+def _write_late(path: Path, delay_s: float) -> Path:
+    time.sleep(delay_s)
+    path.write_text("written")
+    return path
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_results_come_back_in_order(processes: int) -> None:
+    assert in_processes([partial(_square, x) for x in range(7)], processes) == [x * x for x in range(7)]
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+@pytest.mark.parametrize("error", [InputError("bad run folder"), ValueError("not a suspension joint"),
+                                   OSError(28, "No space left on device")])
+def test_an_error_in_a_process_keeps_its_type_and_message(error: Exception, processes: int) -> None:
+    with pytest.raises(type(error)) as raised:
+        jobs: list[Callable[[], object]] = [partial(_square, 2), partial(_raise, error)]
+        in_processes(jobs, processes)
+    assert type(raised.value) is type(error) and str(raised.value) == str(error)
+
+
+def test_an_input_error_with_attributes_comes_back_whole() -> None:
+    """ScenarioError takes four arguments (its ``__reduce__`` gives them to pickle)."""
+    error = ScenarioError("run/report.json", "limits.torque_scale", -1.0, "a number > 0")
+    with pytest.raises(ScenarioError, match="limits.torque_scale = -1.0: a number > 0") as raised:
+        in_processes([partial(_raise, error)], 2)
+    assert (raised.value.key, raised.value.value) == ("limits.torque_scale", -1.0)
+
+
+def test_nothing_is_written_after_an_error_is_raised(tmp_path: Path) -> None:
+    """The job beside the failing one is already under way: the error waits for it to end."""
+    late = tmp_path / "late.txt"
+    with pytest.raises(InputError):
+        jobs: list[Callable[[], object]] = [partial(_raise, InputError("first")), partial(_write_late, late, 0.5)]
+        in_processes(jobs, 2)
+    assert late.read_text() == "written"
+
+
+def test_the_body_runs_beside_the_jobs_and_an_error_of_the_body_cancels_the_jobs_not_started(tmp_path: Path) -> None:
+    """Two processes: one job at a time beside the body; the body's error leaves the third job unstarted."""
+    marks = [tmp_path / f"job{i}.txt" for i in range(3)]
+    with pytest.raises(KeyError):
+        with forked([partial(_write_late, mark, 0.3) for mark in marks], 2) as futures:
+            assert not any(future.done() for future in futures)   # the body starts at once
+            raise KeyError("the body failed")
+    assert marks[0].exists() and not marks[2].exists()
+    assert futures[2].cancelled()
+
+
+def _verification(monkeypatch, count):
+    monkeypatch.setenv(THREADS_ENV, str(count))
+    setup = make_setup(load_scenario("dual-arm-reach"))
+    ocp = build_ocp(setup)
+    return certify(setup, ocp, ocp.solve()).verification
+
+
+def test_the_verification_with_its_replays_beside_it_is_the_one_in_one_process(monkeypatch):
+    one, two = _verification(monkeypatch, 1), _verification(monkeypatch, 2)
+    assert one.ok and two.ok
+    assert one.fidelity == two.fidelity
+    assert one.corner_errors == two.corner_errors and len(one.corner_errors) == 8
+    assert [(r.name, r.worst, r.where) for r in one.limits] == [(r.name, r.worst, r.where) for r in two.limits]
+    np.testing.assert_array_equal(one.q_ground, two.q_ground)
+    np.testing.assert_array_equal(one.q_space, two.q_space)
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1", str(MAX_THREADS + 1), "1.5"])
+def test_a_bad_thread_count_is_bad_input_before_any_work(monkeypatch, tmp_path, capsys, value):
+    monkeypatch.setenv(THREADS_ENV, value)
+    code = main(["plan", "dual-arm-reach", "--no-plots", "--out", str(tmp_path / "run")])
+    error = capsys.readouterr().err
+    assert code == 2
+    assert THREADS_ENV in error and repr(value) in error and f"1 to {MAX_THREADS}" in error
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_thread_count_defaults_to_two_cpus_at_most(monkeypatch):
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    assert 1 <= threads() <= 2
+    monkeypatch.setenv(THREADS_ENV, " 3 ")
+    assert threads() == 3
