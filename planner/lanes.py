@@ -15,11 +15,14 @@ already fill the cores.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_EXCEPTION, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from multiprocessing import get_context
+from multiprocessing.connection import Connection
 from typing import Any, TypeVar
 
 from planner.errors import InputError
@@ -86,7 +89,8 @@ def forked(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> Ite
         raise RuntimeError("planner.lanes.forked: already running jobs in this process")
     _jobs = jobs
     try:
-        with ProcessPoolExecutor(min(count - 1, len(jobs)), mp_context=get_context("fork")) as pool:
+        with ProcessPoolExecutor(min(count - 1, len(jobs)), mp_context=get_context("fork"),
+                                 initializer=_ignore_interrupts) as pool:
             futures = [pool.submit(_run, index) for index in range(len(jobs))]
             try:
                 yield futures
@@ -95,6 +99,90 @@ def forked(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> Ite
                     future.cancel()
     finally:
         _jobs = ()
+
+
+def _ignore_interrupts() -> None:
+    """In a forked process: Ctrl-C is the caller's to handle (it stops the jobs), not a traceback here."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(_signal: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _serve(prepare: Callable[[], None], connection: Connection, callers: Connection) -> None:
+    """The process of :func:`ahead`: ``prepare``, then each ``(fn, args)`` received, its value or
+    error sent back (an error of ``prepare``: to every call), until the caller sends None, closes
+    the pipe or stops the job (SIGUSR1).
+    ``callers``: the caller's end, inherited by the fork, closed here (else the pipe never ends)."""
+    callers.close()
+    _ignore_interrupts()
+    signal.signal(signal.SIGUSR1, _stop)
+    try:
+        try:
+            prepare()
+            failed: Exception | None = None
+        except Exception as error:   # raised by each call instead
+            failed = error
+        while (message := connection.recv()) is not None:
+            fn, args = message
+            try:
+                answer: tuple[bool, Any] = (True, fn(*args)) if failed is None else (False, failed)
+            except Exception as error:
+                answer = (False, error)
+            try:
+                connection.send(answer)
+            except Exception as error:   # a value or an error that does not pickle
+                connection.send((False, RuntimeError(f"{type(answer[1]).__name__} from a forked process: "
+                                                     f"{answer[1]} (not picklable: {error})")))
+    except (EOFError, KeyboardInterrupt):
+        return
+
+
+@contextmanager
+def ahead(prepare: Callable[[], None]) -> Iterator[Callable[..., Any]]:
+    """A process forked now that runs ``prepare`` (imports, say) on another core while the caller works
+    on, and later runs what the caller hands it: yields ``call(fn, *args)``, which runs ``fn(*args)``
+    there and returns its value or raises its error (``fn`` and its arguments and value pickled: a
+    module-level function, paths).  An interrupt of the caller during a call stops the call there
+    and waits for it (what it started ends first: nothing is written after).  With one process
+    (:func:`threads`) ``call`` runs here, after ``prepare``.  On leaving, the process ends."""
+    if threads() == 1:
+        prepare()
+        yield lambda fn, *args: fn(*args)
+        return
+    context = get_context("fork")
+    mine, theirs = context.Pipe()
+    process = context.Process(target=_serve, args=(prepare, theirs, mine), name="spacebed-ahead")
+    process.start()
+    theirs.close()
+
+    def call(fn: Callable[..., Any], *args: Any) -> Any:
+        mine.send((fn, args))
+        try:
+            ok, value = mine.recv()
+        except EOFError:
+            raise RuntimeError(f"the forked process running {fn.__name__} died (exit code "
+                               f"{process.exitcode})") from None
+        except BaseException:
+            if process.is_alive() and process.pid is not None:
+                os.kill(process.pid, signal.SIGUSR1)
+            process.join()
+            raise
+        if not ok:
+            raise value
+        return value
+    try:
+        yield call
+        with contextlib.suppress(OSError):
+            mine.send(None)
+    except BaseException:
+        if process.is_alive():
+            process.terminate()
+        raise
+    finally:
+        mine.close()
+        process.join()
 
 
 def in_processes(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> list[T]:

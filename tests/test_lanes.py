@@ -4,6 +4,8 @@ SPACEBED_THREADS checked as input."""
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from collections.abc import Callable
 from functools import partial
@@ -15,7 +17,7 @@ import pytest
 from planner.certification import certify
 from planner.cli import main
 from planner.errors import InputError, ScenarioError
-from planner.lanes import MAX_THREADS, THREADS_ENV, forked, in_processes, threads
+from planner.lanes import MAX_THREADS, THREADS_ENV, ahead, forked, in_processes, threads
 from planner.pipeline import build_ocp, make_setup
 from planner.problem import load_scenario
 
@@ -75,6 +77,62 @@ def test_the_body_runs_beside_the_jobs_and_an_error_of_the_body_cancels_the_jobs
             raise KeyError("the body failed")
     assert marks[0].exists() and not marks[2].exists()
     assert futures[2].cancelled()
+
+
+def _pid_and(value: int) -> tuple[int, int]:
+    return os.getpid(), value
+
+
+def _prepared() -> None:
+    os.environ["SPACEBED_TEST_PREPARED"] = "yes"
+
+
+def _is_prepared() -> str:
+    return os.environ.get("SPACEBED_TEST_PREPARED", "")
+
+
+@pytest.mark.parametrize("count", [1, 2])
+def test_ahead_runs_the_call_after_prepare_in_a_forked_process(monkeypatch, count: int) -> None:
+    monkeypatch.setenv(THREADS_ENV, str(count))
+    monkeypatch.delenv("SPACEBED_TEST_PREPARED", raising=False)
+    with ahead(_prepared) as call:
+        pid, value = call(_pid_and, 7)
+        assert call(_is_prepared) == "yes"
+        with pytest.raises(ScenarioError, match="limits.torque_scale = -1.0") as raised:
+            call(_raise, ScenarioError("run/report.json", "limits.torque_scale", -1.0, "a number > 0"))
+        assert raised.value.key == "limits.torque_scale"
+    assert value == 7 and (pid == os.getpid()) == (count == 1)
+
+
+def _failing_preparation() -> None:
+    raise ImportError("no module named matplotlib")
+
+
+def test_an_error_of_prepare_is_raised_by_the_call_not_printed(monkeypatch, capfd) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+    with pytest.raises(ImportError, match="no module named matplotlib"), ahead(_failing_preparation) as call:
+        call(_pid_and, 1)
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_an_interrupt_during_a_call_stops_it_there(monkeypatch, tmp_path: Path) -> None:
+    """Ctrl-C while the forked process works: the call raises KeyboardInterrupt at once and the job,
+    stopped, never writes."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    late = tmp_path / "late.txt"
+
+    def interrupt(_signal: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt), ahead(_prepared) as call:
+            signal.setitimer(signal.ITIMER_REAL, 0.3)
+            call(_write_late, late, 1.0)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+    time.sleep(1.0)
+    assert not late.exists()
 
 
 def _verification(monkeypatch, count):

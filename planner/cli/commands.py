@@ -50,6 +50,10 @@ def _plots(run_dir: Path) -> list[Path]:
     return write_run_figures(run_dir)
 
 
+def _import_figures() -> None:
+    import studies.run_figures  # noqa: F401  (matplotlib and the figures' modules: 0.7 s)
+
+
 def view_command(args: argparse.Namespace) -> int:
     from planner.output import check_out_file
     from studies.view import write_view
@@ -113,6 +117,16 @@ def _first_plan(setup: Setup, warm: Plan | None, warm_text: str | None, total: i
 
 
 def plan_command(args: argparse.Namespace) -> int:
+    """``spacebed plan``; with the plots, their modules are imported in a process forked now, which
+    draws them when the run is verified (the imports then cost no wall time)."""
+    if args.no_plots:
+        return _plan(args, None)
+    from planner.lanes import ahead
+    with ahead(_import_figures) as beside:
+        return _plan(args, lambda run_dir: beside(_plots, run_dir))
+
+
+def _plan(args: argparse.Namespace, plots: Callable[[Path], list[Path]] | None) -> int:
     from planner.certification import certify
     from planner.output import check_out_dir
     from planner.pipeline import make_setup
@@ -160,8 +174,7 @@ def plan_command(args: argparse.Namespace) -> int:
     _progress(5, total, f"verification by simulation{certification}: {verification.message}")
     status = PlanStatus.OK if verification.ok else PlanStatus.FAILED
     report = report_dict(setup, plan, status, verification.limits, verification, verification.message) | extra
-    write_run(out, args.force, report, setup, plan, schedule, verification,
-              plots=None if args.no_plots else _plots)
+    write_run(out, args.force, report, setup, plan, schedule, verification, plots=plots)
     _table(verification.limits, verification.fidelity)
     print(f"{status.value}: {out} in {time.perf_counter() - started:.1f} s"
           + ("" if status is not PlanStatus.OK or args.no_plots else f"; plots in {out / 'figures'}"))
