@@ -3,8 +3,8 @@
 The IK moves only the named arm joints (the base and the other arm keep their
 values of ``q_start``) and keeps them inside the model's joint ranges.  Each
 attempt solves two small nonlinear programs with CasADi's IPOPT on the symbolic
-forward kinematics (``dynamics.symbolic``; exact derivatives, built once per arm
-and process, nothing compiled):
+forward kinematics (``dynamics.symbolic``; exact derivatives, built on first use per arm
+and model, nothing compiled):
 
 1. approach: ``min ½|p_ee(q) - target|² + ½w²·|q_arm - q_arm_start|²`` with a small
    weight ``w = REGULARISATION`` (m/rad), which brings the end effector to the target
@@ -13,8 +13,8 @@ and process, nothing compiled):
    approach's solution: among the many joint solutions of a redundant arm, the one
    nearest the start (locally); for an arm of at most 3 joints, which has no such
    choice, ``min ½|p_ee(q) - target|²``, which removes the approach's small position
-   bias.  Where it does not converge (an unreachable target), the approach's
-   solution stands.
+   bias.  Where it does not converge (an unreachable target, a straight arm at full
+   reach), that least-squares posture from the approach's solution stands.
 
 If that does not reach the target, the attempt is repeated from a few seeded random
 configurations inside the joint ranges and the solution nearest the start among
@@ -81,11 +81,16 @@ class _ArmSolver:
 
 
 _SOLVERS: list[_ArmSolver] = []
-"""Solvers built in this process (a handful: one per robot model, end-effector frame and joint set)."""
+"""The solvers built last in this process (one per robot model, end-effector frame and joint set), at
+most :data:`KEPT_SOLVERS`: every set-up has its own model, so a sweep's process would otherwise keep one
+per task."""
+
+KEPT_SOLVERS = 8
+"""Solvers kept for reuse (two arms of a few models)."""
 
 
 def _arm_solver(robot: RobotModel, ee_frame: str, arm_joints: tuple[str, ...], q_indices: np.ndarray) -> ca.Function:
-    """The IPOPT solver of this arm, built on first use (~20 ms) and kept for the process."""
+    """The IPOPT solver of this arm, built on first use (~20 ms) and kept among the last few."""
     for entry in _SOLVERS:
         if entry.model is robot.model and entry.frame == ee_frame and entry.joints == arm_joints:
             return entry.solver
@@ -99,8 +104,9 @@ def _arm_solver(robot: RobotModel, ee_frame: str, arm_joints: tuple[str, ...], q
     objective = 0.5 * position_weight * ca.sumsqr(error) + 0.5 * regularisation * ca.sumsqr(x - x_start)
     nlp = {"x": x, "p": ca.vertcat(q_start, target, x_start, position_weight, regularisation),
            "f": objective, "g": error}
-    solver = ca.nlpsol(f"ik_{len(_SOLVERS)}", "ipopt", nlp, SOLVER_OPTIONS)
+    solver = ca.nlpsol("ik", "ipopt", nlp, SOLVER_OPTIONS)
     _SOLVERS.append(_ArmSolver(robot.model, ee_frame, arm_joints, solver))
+    del _SOLVERS[:-KEPT_SOLVERS]
     return solver
 
 
@@ -129,12 +135,11 @@ class _Problem:
         pin.framesForwardKinematics(self.robot.model, self.data, self.configuration(x))
         return self.data.oMf[self.frame_id].translation - self.target_W
 
-    def stage(self, x0: np.ndarray, nearest: bool) -> tuple[np.ndarray, bool]:
+    def stage(self, x0: np.ndarray, nearest: bool, least_squares: bool = False) -> tuple[np.ndarray, bool]:
         """One stage from x0 (rad): the approach, or the nearest posture on the target (for an arm
-        with fewer joints than the 3 position coordinates, which has no choice: the least-squares
-        posture); its solution inside the bounds and whether IPOPT converged."""
-        redundant = len(self.q_indices) > 3
-        on_target = 0.0 if nearest and redundant else np.inf
+        with fewer joints than the 3 position coordinates, or with ``least_squares``: the
+        least-squares posture); its solution inside the bounds and whether IPOPT converged."""
+        on_target = 0.0 if nearest and len(self.q_indices) > 3 and not least_squares else np.inf
         weights = ([0.0, 1.0] if on_target == 0.0 else [1.0, 0.0]) if nearest else [1.0, REGULARISATION**2]
         parameters = np.concatenate([self.q_start, self.target_W, self.q_start[self.q_indices], weights])
         solution = self.solver(x0=x0, p=parameters, lbx=self.lower, ubx=self.upper, lbg=-on_target, ubg=on_target)
@@ -159,10 +164,12 @@ def _joint_indices(robot: RobotModel, arm_joints: Sequence[str]) -> np.ndarray:
 
 
 def _solve_from(problem: _Problem, x0: np.ndarray) -> tuple[np.ndarray, float]:
-    """Both stages from x0: arm joints (rad) and the position residual (m)."""
+    """Both stages from x0: arm joints (rad) and the position residual (m).  Where the nearest
+    posture does not converge (an unreachable target, a straight arm at full reach) the least-squares
+    posture from the approach stands: it removes the approach's small position bias."""
     approach, _ = problem.stage(x0, nearest=False)
     nearest, converged = problem.stage(approach, nearest=True)
-    x = nearest if converged else approach
+    x = nearest if converged else problem.stage(approach, nearest=True, least_squares=True)[0]
     return x, float(np.linalg.norm(problem.position_error(x)))
 
 

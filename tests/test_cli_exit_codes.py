@@ -3,11 +3,13 @@ interrupt; never a traceback on the terminal, never 1 for anything but an infeas
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -139,12 +141,24 @@ def test_a_closed_output_pipe_is_not_a_traceback(tmp_path):
     assert "Traceback" not in err and "Exception ignored" not in err
 
 
-def test_a_real_ctrl_c_is_exit_130_and_leaves_nothing(tmp_path):
-    child = subprocess.Popen([sys.executable, "-m", "planner", "plan", "dual-arm-reach", "--out", "run", "--no-plots"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+@pytest.mark.parametrize(("sent", "code", "said"), [(signal.SIGINT, 130, "interrupted"),
+                                                    (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.parametrize("plots", [False, True])
+def test_a_real_ctrl_c_or_kill_stops_the_command_and_its_processes_and_leaves_nothing(tmp_path, sent, code, said,
+                                                                                      plots):
+    """During the verification (its replays in forked processes; with plots, the figures' process
+    importing beside it): the exit code, one line on stderr, no folder and no process left."""
+    child = subprocess.Popen([sys.executable, "-m", "planner", "plan", "dual-arm-reach", "--out", "run",
+                              *([] if plots else ["--no-plots"])],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                             start_new_session=True)
     assert child.stdout is not None
-    assert child.stdout.readline().startswith("[1/5] scenario dual-arm-reach")   # building the OCP now
-    child.send_signal(signal.SIGINT)
+    while not child.stdout.readline().startswith("[3/5]"):   # planned: the verification starts now
+        pass
+    os.killpg(child.pid, sent)
     _, err = child.communicate(timeout=120)
-    assert child.returncode == 130 and err == "spacebed: interrupted\n"
+    assert child.returncode == code and err == f"spacebed: {said}\n"
     assert list(tmp_path.iterdir()) == []
+    time.sleep(0.5)
+    left = subprocess.run(["ps", "-o", "stat=", "-g", str(child.pid)], capture_output=True, text=True).stdout.split()
+    assert all(state.startswith("Z") for state in left)   # killed with their caller, at most not yet reaped

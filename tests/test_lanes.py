@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from functools import partial
@@ -113,6 +115,73 @@ def test_an_error_of_prepare_is_raised_by_the_call_not_printed(monkeypatch, capf
     with pytest.raises(ImportError, match="no module named matplotlib"), ahead(_failing_preparation) as call:
         call(_pid_and, 1)
     assert "Traceback" not in capfd.readouterr().err
+
+
+class _KeywordOnlyError(ValueError):
+    """Pickles, but does not unpickle (its __init__ takes keywords only), like some library errors."""
+
+    def __init__(self, *, where: str) -> None:
+        super().__init__(f"failed at {where}")
+
+
+def _raise_keyword_only() -> None:
+    raise _KeywordOnlyError(where="the third corner")
+
+
+def _die() -> None:
+    os._exit(7)
+
+
+def test_an_error_that_does_not_unpickle_comes_back_as_a_runtime_error_naming_it(monkeypatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+    with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"):
+        in_processes([_raise_keyword_only], 2)
+    with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"), \
+            ahead(_prepared) as call:
+        call(_raise_keyword_only)
+
+
+def test_a_forked_process_that_dies_is_an_error_not_a_hang(monkeypatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+    with pytest.raises(RuntimeError, match="died \\(exit code 7\\)"), ahead(_prepared) as call:
+        call(_die)
+
+
+CALLER = """
+import os, sys, time
+from functools import partial
+from planner.lanes import forked
+def job(path):
+    open(path, "w").write(str(os.getpid()))
+    time.sleep(30)
+with forked([partial(job, sys.argv[1])], 2) as futures:
+    time.sleep(30)
+"""
+
+
+def test_no_forked_process_outlives_a_killed_caller(tmp_path: Path) -> None:
+    pid_file = tmp_path / "child.pid"
+    caller = subprocess.Popen([sys.executable, "-c", CALLER, str(pid_file)])
+    try:
+        deadline = time.monotonic() + 30
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        child = int(pid_file.read_text())
+    finally:
+        caller.kill()
+        caller.wait()
+    deadline = time.monotonic() + 5
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_an_interrupt_during_a_call_stops_it_there(monkeypatch, tmp_path: Path) -> None:

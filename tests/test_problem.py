@@ -147,6 +147,15 @@ def test_ik_keeps_the_start_when_it_already_reaches_the_target() -> None:
     np.testing.assert_allclose(result.q, q_start, rtol=0, atol=START_TOL_RAD)
 
 
+@pytest.mark.parametrize("target", [[0.45, 0.3, 2.4], [0.45, 0.3, -0.4]])
+def test_ik_reaches_a_target_at_full_reach_from_the_straight_arm(target: list[float]) -> None:
+    """From the neutral (straight) arm the nearest-posture stage is singular at full reach: the
+    least-squares stage must still bring the end effector there."""
+    arm = robot_arms(SPACE_ROBOT)[0]
+    result = solve_position_ik(SPACE_ROBOT, arm.ee_frame, target, SPACE_ROBOT.neutral(), arm.joint_names)
+    assert result.success and result.residual_m <= 1e-5
+
+
 def test_ik_reports_an_unreachable_target_without_raising() -> None:
     robot, _, start = IK_CASES["left"]
     arm = robot_arms(robot)[0]

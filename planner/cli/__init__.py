@@ -5,7 +5,8 @@ export-urdf, summary; their handlers are :mod:`planner.cli.commands`.
 
 Exit codes: 0 ok, 1 infeasible plan or failed check, 2 bad input (named on stderr),
 3 internal error (a one-line summary on stderr, the traceback saved to a file whose
-path is printed), 130 interrupted (Ctrl-C), 141 output pipe closed.  Output locations
+path is printed), 130 interrupted (Ctrl-C), 141 output pipe closed, 143 terminated
+(SIGTERM, in the ``spacebed`` executable).  Output locations
 are checked before any work starts (:mod:`planner.output`).
 """
 
@@ -15,6 +16,7 @@ import argparse
 import atexit
 import contextlib
 import os
+import signal
 import sys
 import tempfile
 import threading
@@ -33,11 +35,13 @@ from planner.cli.commands import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    EXIT_TERMINATED,
 )
 from planner.errors import InputError
 from planner.lanes import threads
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "main",
+__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK",
+           "EXIT_TERMINATED", "Terminated", "main",
            "run"]
 
 DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
@@ -148,6 +152,15 @@ def _silence_stdout() -> None:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
+class Terminated(BaseException):
+    """SIGTERM received (``kill``, ``timeout``, a job scheduler): unwinds like Ctrl-C, so that the
+    forked processes are stopped and nothing half-written is left; exit 143."""
+
+
+def _terminate(_signal: int, _frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (module docstring)."""
     arguments = list(sys.argv[1:] if argv is None else argv)
@@ -164,6 +177,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("spacebed: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print("spacebed: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_BROKEN_PIPE
@@ -185,15 +201,21 @@ def run() -> NoReturn:
     Freeing the loaded modules, kernels and models at exit took 0.1 s of every command (a
     tenth of ``spacebed plan``); nothing of it is needed after the output is flushed.  What
     an ordinary exit does that matters is done first: the remaining non-daemon threads are
-    joined, the ``atexit`` handlers run (temporary folders, finalizers) and the standard
-    streams are flushed (a closed pipe then gives exit 141, as in :func:`main`).
+    joined, the ``atexit`` handlers run (temporary folders, finalizers, forked processes
+    joined) and the standard streams are flushed (a closed pipe then gives exit 141, as in
+    :func:`main`).  Ctrl-C is ignored from the end of :func:`main` on (it has handled its own).
     """
+    signal.signal(signal.SIGTERM, _terminate)
     code = main()
+    for late in (signal.SIGINT, signal.SIGTERM):   # the command is over: a late signal must not break the exit
+        signal.signal(late, signal.SIG_IGN)
     for thread in threading.enumerate():
         if thread is not threading.main_thread() and not thread.daemon:
             thread.join()
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
+        if stream is None:   # started with the stream closed
+            continue
         try:
             stream.flush()
         except BrokenPipeError:
