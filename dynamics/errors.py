@@ -14,6 +14,7 @@ before (``KeyError``, ``ValueError``, ``RuntimeError``), so existing handlers ke
 from __future__ import annotations
 
 from collections.abc import Iterable
+from functools import partial
 
 
 class DynamicsError(Exception):
@@ -59,6 +60,11 @@ class SuspensionReachError(DynamicsError, ValueError):
         self.bound = bound
         self.excess = excess
         self.sample = sample
+
+    def __reduce__(self) -> tuple[object, tuple[object, ...]]:
+        """Pickled whole (its attributes are keyword-only): a rig replay in a forked process raises it."""
+        return partial(type(self), arm=self.arm, point=self.point, joint=self.joint, value=self.value,
+                       bound=self.bound, excess=self.excess, sample=self.sample), (str(self),)
 
 
 class CompileError(DynamicsError, RuntimeError):

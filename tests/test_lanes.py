@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dynamics.errors import SuspensionReachError
 from planner.certification import certify
 from planner.cli import main
 from planner.errors import InputError, ScenarioError
@@ -139,6 +140,18 @@ def test_an_error_that_does_not_unpickle_comes_back_as_a_runtime_error_naming_it
     with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"), \
             ahead(_prepared) as call:
         call(_raise_keyword_only)
+
+
+def _raise_reach() -> None:
+    raise SuspensionReachError("cannot reach", arm="left", point=2, joint="left/susp_J1", value=1.2, bound=1.0,
+                               excess=0.2, sample=17)
+
+
+def test_a_suspension_reach_error_comes_back_whole() -> None:
+    with pytest.raises(SuspensionReachError, match="cannot reach") as raised:
+        in_processes([_raise_reach], 2)
+    assert (raised.value.arm, raised.value.joint, raised.value.excess, raised.value.sample) == \
+        ("left", "left/susp_J1", 0.2, 17)
 
 
 def test_a_forked_process_that_dies_is_an_error_not_a_hang(monkeypatch) -> None:
