@@ -69,6 +69,7 @@ def test_a_compile_error_is_exit_3_with_its_message(capsys, monkeypatch, tmp_pat
     def no_gcc(*_args: object) -> None:
         raise CompileError("gcc not found on PATH", command="gcc -O1 -shared")
 
+    import planner.knots  # noqa: F401  (imported here first, it would keep the patched build_ocp for good)
     monkeypatch.setattr("planner.pipeline.build_ocp", no_gcc)
     assert main(["plan", SCENARIO, "--out", str(tmp_path / "run"), "--no-plots"]) == 3
     err = capsys.readouterr().err

@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from functools import partial
@@ -119,10 +120,12 @@ def test_an_error_of_prepare_is_raised_by_the_call_not_printed(monkeypatch, capf
 
 
 class _KeywordOnlyError(ValueError):
-    """Pickles, but does not unpickle (its __init__ takes keywords only), like some library errors."""
+    """Does not survive pickling: its __init__ takes keywords only (BaseException's pickling calls it
+    with the message; with Dask imported, tblib's pickling skips __init__), and it holds a lock."""
 
     def __init__(self, *, where: str) -> None:
         super().__init__(f"failed at {where}")
+        self.lock = threading.Lock()
 
 
 def _raise_keyword_only() -> None:
@@ -133,7 +136,7 @@ def _die() -> None:
     os._exit(7)
 
 
-def test_an_error_that_does_not_unpickle_comes_back_as_a_runtime_error_naming_it(monkeypatch) -> None:
+def test_an_error_that_does_not_pickle_comes_back_as_a_runtime_error_naming_it(monkeypatch) -> None:
     monkeypatch.setenv(THREADS_ENV, "2")
     with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"):
         in_processes([_raise_keyword_only], 2)
