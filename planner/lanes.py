@@ -9,7 +9,7 @@ a job ran: each is the same call.  A forked process ignores Ctrl-C (the caller s
 killed when the caller dies, so none outlives a command (interrupted twice, terminated, killed);
 an error comes back with its type and message, its traceback as the cause.
 
-``SPACEBED_THREADS`` (an integer from 1 to 64) sets the processes working at once, the caller
+``SPACEBED_PROCESSES`` (an integer from 1 to 64) sets the processes working at once, the caller
 included; default: two where this process may run on two or more CPUs, else one (the jobs then
 run in the caller, in order, when submitted).  A sweep's sandboxes set it to 1: their workers
 already fill the cores.
@@ -34,14 +34,14 @@ from typing import Any, TypeVar
 
 from planner.errors import InputError
 
-THREADS_ENV = "SPACEBED_THREADS"
+PROCESSES_ENV = "SPACEBED_PROCESSES"
 """Environment variable: the processes working at once on independent jobs (≥ 1)."""
 
-DEFAULT_THREADS = 2
-"""Processes used where ``SPACEBED_THREADS`` is unset and this process may use that many CPUs."""
+DEFAULT_PROCESSES = 2
+"""Processes used where ``SPACEBED_PROCESSES`` is unset and this process may use that many CPUs."""
 
-MAX_THREADS = 64
-"""Most processes ``SPACEBED_THREADS`` may ask for."""
+MAX_PROCESSES = 64
+"""Most processes ``SPACEBED_PROCESSES`` may ask for."""
 
 T = TypeVar("T")
 
@@ -50,19 +50,19 @@ _jobs: Sequence[Callable[[], Any]] = ()
 pickled to a process, an index can)."""
 
 
-def threads() -> int:
-    """The processes working at once: ``SPACEBED_THREADS``, else min(2, the CPUs this process may
-    run on); InputError for a value that is not an integer from 1 to MAX_THREADS."""
-    given = os.environ.get(THREADS_ENV, "").strip()
+def process_count() -> int:
+    """The processes working at once: ``SPACEBED_PROCESSES``, else min(2, the CPUs this process may
+    run on); InputError for a value that is not an integer from 1 to MAX_PROCESSES."""
+    given = os.environ.get(PROCESSES_ENV, "").strip()
     if not given:
-        return min(DEFAULT_THREADS, len(os.sched_getaffinity(0)))
+        return min(DEFAULT_PROCESSES, len(os.sched_getaffinity(0)))
     try:
         count = int(given)
     except ValueError:
         count = 0
-    if not 1 <= count <= MAX_THREADS:
-        raise InputError(f"environment variable {THREADS_ENV} = {given[:80]!r}: allowed an integer from 1 to "
-                         f"{MAX_THREADS} (the processes working at once on a run's replays and figures), or unset")
+    if not 1 <= count <= MAX_PROCESSES:
+        raise InputError(f"environment variable {PROCESSES_ENV} = {given[:80]!r}: allowed an integer from 1 to "
+                         f"{MAX_PROCESSES} (the processes working at once on a run's replays and figures), or unset")
     return count
 
 
@@ -79,11 +79,11 @@ def _done(job: Callable[[], T]) -> Future[T]:
 @contextmanager
 def forked(jobs: Sequence[Callable[[], T]], processes: int | None = None) -> Iterator[list[Future[T]]]:
     """The futures of ``jobs``, in order, run by ``processes - 1`` forked processes (default
-    :func:`threads`; one: run here, in order, before the body) while the body of the ``with``
+    :func:`process_count`; one: run here, in order, before the body) while the body of the ``with``
     runs.  On leaving, jobs not started are cancelled and the started ones awaited, so nothing a
     job writes comes after; a process that dies gives BrokenProcessPool from ``result()``."""
     global _jobs
-    count = threads() if processes is None else processes
+    count = process_count() if processes is None else processes
     if count == 1 or not jobs:
         yield [_done(job) for job in jobs]
         return
@@ -160,7 +160,10 @@ def _run(index: int) -> Any:
         portable = _portable(error)
         if portable is error:
             raise
-        raise portable from RemoteTraceback(traceback.format_exc())
+        text = traceback.format_exc()
+    # raised outside the handler: an implicit __context__ (the unpicklable error) would travel too
+    # where exceptions pickle their chains (tblib, which Dask installs), and break the pool
+    raise portable from RemoteTraceback(text)
 
 
 def _stop(_signal: int, _frame: object) -> None:
@@ -203,9 +206,9 @@ def ahead(prepare: Callable[[], None]) -> Iterator[Callable[..., Any]]:
     there and returns its value or raises its error (``fn`` and its arguments and value pickled: a
     module-level function, paths).  An interrupt of the caller during a call stops the call there
     and waits for it (what it started ends first: nothing is written after); a process that dies
-    gives a RuntimeError.  With one process (:func:`threads`) ``call`` runs here, after ``prepare``.
+    gives a RuntimeError.  With one process (:func:`process_count`) ``call`` runs here, after ``prepare``.
     On leaving, the process ends."""
-    if threads() == 1:
+    if process_count() == 1:
         prepare()
         yield lambda fn, *args: fn(*args)
         return
@@ -254,7 +257,7 @@ def in_processes(jobs: Sequence[Callable[[], T]], processes: int | None = None) 
     """The values of ``jobs``, in order, computed by :func:`forked` processes (``processes`` of them
     in all: the caller waits).  The first job in order that raised raises again here, with its type,
     after every started job has ended (the others are not started, nor after an interrupt)."""
-    count = threads() if processes is None else processes
+    count = process_count() if processes is None else processes
     with forked(jobs, count + 1 if count > 1 else 1) as futures:
         wait(futures, return_when=FIRST_EXCEPTION)   # then leaving cancels the jobs not started
     for future in futures:

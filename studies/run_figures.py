@@ -1,5 +1,5 @@
 """Every figure of a run folder at once: the six run figures, the 3-D snapshot and the replay page, drawn by
-forked processes (:func:`planner.lanes.in_processes`: two, or ``SPACEBED_THREADS``; one: in this process).
+forked processes (:func:`planner.lanes.in_processes`: two, or ``SPACEBED_PROCESSES``; one: in this process).
 
 :func:`write_run_figures` reads the run folder once (bad input raises
 :class:`~planner.errors.InputError` there, before anything is drawn), builds the 3-D scene once for the

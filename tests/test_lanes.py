@@ -1,6 +1,6 @@
 """planner.lanes: jobs in forked processes give their values in order and their errors with their own type
 once every started job has ended; the verification with its replays beside it is the one in one process;
-SPACEBED_THREADS checked as input."""
+SPACEBED_PROCESSES checked as input."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from dynamics.errors import SuspensionReachError
 from planner.certification import certify
 from planner.cli import main
 from planner.errors import InputError, ScenarioError
-from planner.lanes import MAX_THREADS, THREADS_ENV, ahead, forked, in_processes, threads
+from planner.lanes import MAX_PROCESSES, PROCESSES_ENV, ahead, forked, in_processes, process_count
 from planner.pipeline import build_ocp, make_setup
 from planner.problem import load_scenario
 
@@ -97,7 +97,7 @@ def _is_prepared() -> str:
 
 @pytest.mark.parametrize("count", [1, 2])
 def test_ahead_runs_the_call_after_prepare_in_a_forked_process(monkeypatch, count: int) -> None:
-    monkeypatch.setenv(THREADS_ENV, str(count))
+    monkeypatch.setenv(PROCESSES_ENV, str(count))
     monkeypatch.delenv("SPACEBED_TEST_PREPARED", raising=False)
     with ahead(_prepared) as call:
         pid, value = call(_pid_and, 7)
@@ -113,7 +113,7 @@ def _failing_preparation() -> None:
 
 
 def test_an_error_of_prepare_is_raised_by_the_call_not_printed(monkeypatch, capfd) -> None:
-    monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setenv(PROCESSES_ENV, "2")
     with pytest.raises(ImportError, match="no module named matplotlib"), ahead(_failing_preparation) as call:
         call(_pid_and, 1)
     assert "Traceback" not in capfd.readouterr().err
@@ -137,7 +137,7 @@ def _die() -> None:
 
 
 def test_an_error_that_does_not_pickle_comes_back_as_a_runtime_error_naming_it(monkeypatch) -> None:
-    monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setenv(PROCESSES_ENV, "2")
     with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"):
         in_processes([_raise_keyword_only], 2)
     with pytest.raises(RuntimeError, match="_KeywordOnlyError: failed at the third corner"), \
@@ -158,7 +158,7 @@ def test_a_suspension_reach_error_comes_back_whole() -> None:
 
 
 def test_a_forked_process_that_dies_is_an_error_not_a_hang(monkeypatch) -> None:
-    monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setenv(PROCESSES_ENV, "2")
     with pytest.raises(RuntimeError, match="died \\(exit code 7\\)"), ahead(_prepared) as call:
         call(_die)
 
@@ -203,7 +203,7 @@ def _alive(pid: int) -> bool:
 def test_an_interrupt_during_a_call_stops_it_there(monkeypatch, tmp_path: Path) -> None:
     """Ctrl-C while the forked process works: the call raises KeyboardInterrupt at once and the job,
     stopped, never writes."""
-    monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setenv(PROCESSES_ENV, "2")
     late = tmp_path / "late.txt"
 
     def interrupt(_signal: int, _frame: object) -> None:
@@ -221,7 +221,7 @@ def test_an_interrupt_during_a_call_stops_it_there(monkeypatch, tmp_path: Path) 
 
 
 def _verification(monkeypatch, count):
-    monkeypatch.setenv(THREADS_ENV, str(count))
+    monkeypatch.setenv(PROCESSES_ENV, str(count))
     setup = make_setup(load_scenario("dual-arm-reach"))
     ocp = build_ocp(setup)
     return certify(setup, ocp, ocp.solve()).verification
@@ -237,18 +237,18 @@ def test_the_verification_with_its_replays_beside_it_is_the_one_in_one_process(m
     np.testing.assert_array_equal(one.q_space, two.q_space)
 
 
-@pytest.mark.parametrize("value", ["0", "two", "-1", str(MAX_THREADS + 1), "1.5"])
+@pytest.mark.parametrize("value", ["0", "two", "-1", str(MAX_PROCESSES + 1), "1.5"])
 def test_a_bad_thread_count_is_bad_input_before_any_work(monkeypatch, tmp_path, capsys, value):
-    monkeypatch.setenv(THREADS_ENV, value)
+    monkeypatch.setenv(PROCESSES_ENV, value)
     code = main(["plan", "dual-arm-reach", "--no-plots", "--out", str(tmp_path / "run")])
     error = capsys.readouterr().err
     assert code == 2
-    assert THREADS_ENV in error and repr(value) in error and f"1 to {MAX_THREADS}" in error
+    assert PROCESSES_ENV in error and repr(value) in error and f"1 to {MAX_PROCESSES}" in error
     assert not (tmp_path / "run").exists()
 
 
 def test_the_thread_count_defaults_to_two_cpus_at_most(monkeypatch):
-    monkeypatch.delenv(THREADS_ENV, raising=False)
-    assert 1 <= threads() <= 2
-    monkeypatch.setenv(THREADS_ENV, " 3 ")
-    assert threads() == 3
+    monkeypatch.delenv(PROCESSES_ENV, raising=False)
+    assert 1 <= process_count() <= 2
+    monkeypatch.setenv(PROCESSES_ENV, " 3 ")
+    assert process_count() == 3

@@ -38,7 +38,7 @@ from planner.cli.commands import (
     EXIT_TERMINATED,
 )
 from planner.errors import InputError
-from planner.lanes import threads
+from planner.lanes import process_count
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK",
            "EXIT_TERMINATED", "Terminated", "main",
@@ -169,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
         return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     try:
-        threads()   # SPACEBED_THREADS checked before any work
+        process_count()   # SPACEBED_PROCESSES checked before any work
         return int(args.handler(args))
     except InputError as error:
         print(f"spacebed: error: {error}", file=sys.stderr)

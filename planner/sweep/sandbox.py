@@ -39,8 +39,8 @@ CRASH_RETRIES = 1
 PARENT_POLL_S = 1.0
 """How often a child checks that its parent is alive, s."""
 
-THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "SPACEBED_THREADS": "1"}
-"""The child's environment: BLAS and OpenMP pools of one thread and verifications in one thread
+THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "SPACEBED_PROCESSES": "1"}
+"""The child's environment: BLAS and OpenMP pools of one thread and verifications in one process
 (:mod:`planner.lanes`), as every worker thread of a sweep has its own child (pools of one thread
 per core in each would oversubscribe the cores)."""
 
