@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -50,6 +50,13 @@ SOLVER_OPTIONS: dict[str, Any] = {
     "ipopt.tol": 1e-12, "ipopt.max_iter": 200, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
 """IPOPT's options for both stages (quiet; tolerance on the scaled KKT error; a start on the
 bounds moved inwards by at most 1e-8 rad)."""
+
+Stage = Literal["approach", "nearest", "least_squares"]
+"""The IK's stages (module docstring)."""
+
+STAGE_WEIGHTS: dict[str, list[float]] = {"approach": [1.0, REGULARISATION**2], "nearest": [0.0, 1.0],
+                                         "least_squares": [1.0, 0.0]}
+"""Per stage, the weights of the position error and of the pull towards the start joints."""
 
 FALLBACK_HALF_RANGE_RAD = np.pi
 """Half range in rad of random restarts for a joint without finite limits."""
@@ -135,12 +142,14 @@ class _Problem:
         pin.framesForwardKinematics(self.robot.model, self.data, self.configuration(x))
         return self.data.oMf[self.frame_id].translation - self.target_W
 
-    def stage(self, x0: np.ndarray, nearest: bool, least_squares: bool = False) -> tuple[np.ndarray, bool]:
-        """One stage from x0 (rad): the approach, or the nearest posture on the target (for an arm
-        with fewer joints than the 3 position coordinates, or with ``least_squares``: the
-        least-squares posture); its solution inside the bounds and whether IPOPT converged."""
-        on_target = 0.0 if nearest and len(self.q_indices) > 3 and not least_squares else np.inf
-        weights = ([0.0, 1.0] if on_target == 0.0 else [1.0, 0.0]) if nearest else [1.0, REGULARISATION**2]
+    def stage(self, x0: np.ndarray, kind: Stage) -> tuple[np.ndarray, bool]:
+        """One stage from x0 (rad): ``"approach"``, ``"nearest"`` (the nearest posture on the target;
+        for an arm with at most 3 joints, which has no choice, the least-squares posture) or
+        ``"least_squares"``; its solution inside the bounds and whether IPOPT converged."""
+        if kind == "nearest" and len(self.q_indices) <= 3:
+            kind = "least_squares"
+        on_target = 0.0 if kind == "nearest" else np.inf
+        weights = STAGE_WEIGHTS[kind]
         parameters = np.concatenate([self.q_start, self.target_W, self.q_start[self.q_indices], weights])
         solution = self.solver(x0=x0, p=parameters, lbx=self.lower, ubx=self.upper, lbg=-on_target, ubg=on_target)
         x = np.clip(np.asarray(solution["x"], dtype=float).ravel(), self.lower, self.upper)
@@ -167,9 +176,9 @@ def _solve_from(problem: _Problem, x0: np.ndarray) -> tuple[np.ndarray, float]:
     """Both stages from x0: arm joints (rad) and the position residual (m).  Where the nearest
     posture does not converge (an unreachable target, a straight arm at full reach) the least-squares
     posture from the approach stands: it removes the approach's small position bias."""
-    approach, _ = problem.stage(x0, nearest=False)
-    nearest, converged = problem.stage(approach, nearest=True)
-    x = nearest if converged else problem.stage(approach, nearest=True, least_squares=True)[0]
+    approach, _ = problem.stage(x0, "approach")
+    nearest, converged = problem.stage(approach, "nearest")
+    x = nearest if converged else problem.stage(approach, "least_squares")[0]
     return x, float(np.linalg.norm(problem.position_error(x)))
 
 

@@ -136,11 +136,8 @@ def _record_chunk(recorder: Recorder, grid: np.ndarray, k: int, x: np.ndarray, s
     bad = np.flatnonzero(~finite[:last + 1])
     if bad.size:
         last = int(bad[0])
-    js = np.arange((-k) % every, last + 1, every)
+    js, starts = recorded_starts(k, last, every, states, x)
     if js.size:
-        starts = states[js - 1]   # the state at each step's start: after the step before
-        if js[0] == 0:
-            starts[0] = x
         recorder.record_block(k + last, grid[k + js], starts[:, layout.q], starts[:, layout.v], series[k + js])
     recorder.steps = k + last
     if k + last == n:
@@ -148,3 +145,14 @@ def _record_chunk(recorder: Recorder, grid: np.ndarray, k: int, x: np.ndarray, s
     if bad.size:
         return non_finite_message(grid[k + last + 1])
     return None
+
+
+def recorded_starts(k: int, last: int, every: int, states: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded steps ``j`` (``k + j`` a multiple of ``every``, ``0 <= j <= last``) of a chunk run
+    from step ``k`` (state ``x``) whose states after each step are ``states``, and the state at the
+    start of each (after the step before; ``x`` for the first)."""
+    js = np.arange((-k) % every, last + 1, every)
+    starts = states[js - 1]
+    if js.size and js[0] == 0:
+        starts[0] = x
+    return js, starts

@@ -17,7 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from dynamics.simulate.compiled_loop import KernelCall, run_kernels
+from dynamics.simulate.compiled_loop import KernelCall, recorded_starts, run_kernels
 from dynamics.simulate.ground_graph import OBSERVE_OUTPUTS
 from dynamics.simulate.inputs import SuspensionSchedule, TorqueCallable, TorqueSeries
 from dynamics.simulate.kernels import GroundKernels
@@ -188,13 +188,10 @@ class _Blocks:
         if last < 0:
             return
         p, every, lay = self.kernels.steps, self.recorder.every, self.rhs.layout
-        js = np.arange((-k) % every, last + 1, every)
+        js, starts = recorded_starts(k, last, every, bound.states, x)
         if not js.size:
             self.recorder.steps = k + last
             return
-        starts = bound.states[js - 1]   # the state at each step's start: after the step before
-        if js[0] == 0:
-            starts[0] = x
         sample, offset = np.divmod(js, p)
         inside = offset > 0
         rows = {name: bound.seen[name][sample] for name in _ROW_OUTPUTS}

@@ -38,7 +38,6 @@ from planner.cli.commands import (
     EXIT_TERMINATED,
 )
 from planner.errors import InputError
-from planner.lanes import process_count
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK",
            "EXIT_TERMINATED", "Terminated", "main",
@@ -169,6 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
         return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     try:
+        from planner.lanes import process_count  # here: every command's start-up need not import it
         process_count()   # SPACEBED_PROCESSES checked before any work
         return int(args.handler(args))
     except InputError as error:
