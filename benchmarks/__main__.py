@@ -1,4 +1,7 @@
-"""Run every benchmark, print a table each, write the results as JSON (``make bench``).
+"""Run the benchmarks of the planning targets, print a table each, write the results as JSON (``make bench``).
+
+Those of the flexible links and the sweeps run on their own: ``python -m benchmarks.flexible_links``,
+``python -m benchmarks.sweep``.
 
 ``python -m benchmarks [--out runs/bench.json] [--only simulation|planning|collision|retiming|crocoddyl] [--quick]``
 

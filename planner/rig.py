@@ -26,7 +26,7 @@ from dynamics.params import RigParams
 from dynamics.robot import RobotModel
 from dynamics.simulate import SuspensionSchedule
 from dynamics.suspension import SuspensionArm
-from dynamics.tension_response import predicted_tension
+from dynamics.tension_response import TensionServo, predicted_tension
 from planner.motion_kernels import motion_kernel, suspension_kernel
 from planner.plan import Plan
 from planner.setup import Setup, fine_times
@@ -42,7 +42,8 @@ class RigSchedule:
     ``t`` (K,) s; ``gimbal_xyz``, ``suspension_point_xyz`` (K, nw, 3) m in W;
     ``suspension_q/v/a`` (K, 4·ns) rad|m, /s, /s²; ``suspension_force`` (K, 4·ns)
     N·m|N; ``wire_tension`` (K, nw) N; ``wire_length`` (K, nw) m;
-    ``wire_inclination`` (K, nw) rad (predicted from the servo lag).
+    ``wire_inclination`` (K, nw) rad (predicted from the servo lag); ``tension_setpoints_N`` the
+    tension servos' set-points (nw, N: the nominal gravity-cancelling tensions).
     """
 
     t: np.ndarray
@@ -57,6 +58,7 @@ class RigSchedule:
     wire_inclination: np.ndarray
     wire_names: tuple[str, ...]
     suspension_joint_names: tuple[str, ...]
+    tension_setpoints_N: tuple[float, ...]
 
     def every(self, step: int) -> RigSchedule:
         """Every ``step``-th sample (e.g. 10 ms from a 1 ms grid)."""
@@ -70,8 +72,10 @@ class RigSchedule:
 
 
 def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm, ...], rig: RigParams,
-                 nominal_N: np.ndarray) -> RigSchedule:
-    """Rig series for the planned ``samples`` (a fine, uniform grid, e.g. 1 ms).
+                 nominal_N: np.ndarray, loops: TensionServo) -> RigSchedule:
+    """Rig series for the planned ``samples`` (a fine, uniform grid, e.g. 1 ms); ``nominal_N`` (nw,)
+    the tension set-points, ``loops`` the wires' tension servos (each its own, as
+    :attr:`planner.setup.Setup.rig_values` holds them).
 
     Raises SuspensionReachError (a ValueError) if a suspension arm cannot follow.
     """
@@ -88,7 +92,7 @@ def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm,
     points = g.copy()
     points[:, :, 2] = rig.suspension_height_m
     length = rig.suspension_height_m - g[:, :, 2]
-    tension = predicted_tension(rig.tension_loop, nominal_N, samples.t, -g_dot[:, :, 2])
+    tension = predicted_tension(loops, nominal_N, samples.t, -g_dot[:, :, 2])
     force = np.empty_like(s)
     for i, arm in enumerate(arms):
         pulls = np.zeros((samples.t.size, 2, 3))
@@ -101,7 +105,8 @@ def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm,
         suspension_a=s_ddot, suspension_force=force, wire_tension=tension, wire_length=length,
         wire_inclination=np.arctan(rig.sample_period_s * horizontal_speed / length),
         wire_names=tuple(robot.gimbal_frames),
-        suspension_joint_names=tuple(n for arm in arms for n in arm.joint_names))
+        suspension_joint_names=tuple(n for arm in arms for n in arm.joint_names),
+        tension_setpoints_N=tuple(float(x) for x in nominal_N))
 
 
 def write_rig_csv(schedule: RigSchedule, folder: Path, arms: tuple[SuspensionArm, ...]) -> list[Path]:
@@ -117,7 +122,7 @@ def write_rig_csv(schedule: RigSchedule, folder: Path, arms: tuple[SuspensionArm
         written.append(_write(folder / f"suspension_arm_{arm.name}.csv", header, rows))
     for j, wire in enumerate(schedule.wire_names):
         header = ["t_s", "tension_setpoint_N", "tension_predicted_N", "wire_length_m"]
-        rows = np.column_stack([schedule.t, np.full(schedule.t.size, schedule.wire_tension[0, j]),
+        rows = np.column_stack([schedule.t, np.full(schedule.t.size, schedule.tension_setpoints_N[j]),
                                 schedule.wire_tension[:, j], schedule.wire_length[:, j]])
         written.append(_write(folder / f"tension_servo_{wire.replace('/', '_')}.csv", header, rows))
     return written
@@ -147,4 +152,4 @@ def _write(path: Path, header: list[str], rows: np.ndarray, comment: str = "") -
 def plan_rig_schedule(setup: Setup, plan: Plan) -> RigSchedule:
     """Rig schedule on the 1 ms grid (subsample with ``every(10)`` for the 10 ms controllers)."""
     samples = sample_plan(plan, setup.robot, fine_times(plan))
-    return rig_schedule(samples, setup.robot, setup.arms, setup.rig, setup.nominal_tensions_N)
+    return rig_schedule(samples, setup.robot, setup.arms, setup.rig, setup.nominal_tensions_N, setup.rig_values.loops)

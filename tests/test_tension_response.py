@@ -44,3 +44,23 @@ def test_under_a_steady_pay_out_the_tension_settles_at_the_residual_friction():
     np.testing.assert_allclose(tension[-1], steady, rtol=0.0, atol=1e-6)
     with pytest.raises(ValueError, match="t must be a uniform grid"):
         predicted_tension(loop, np.array([90.0, 90.0]), t ** 1.5, payout)
+
+
+def test_each_wire_follows_its_own_servo():
+    """Per-wire servos (TensionLoops) give each wire the response of its own servo alone."""
+    from dynamics.simulate import TensionLoops
+
+    loops = [TensionLoopParams(natural_frequency_hz=6.5, damping_ratio=0.2, effective_mass_kg=0.3, sensor_bias_N=0.2),
+             TensionLoopParams(natural_frequency_hz=9.0, damping_ratio=0.05, effective_mass_kg=0.1, sensor_bias_N=-0.1)]
+    per_wire = TensionLoops(**{name: np.array([getattr(loop, name) for loop in loops])
+                               for name in ("natural_frequency_hz", "damping_ratio", "effective_mass_kg",
+                                            "residual_friction_N", "friction_velocity_m_s", "sensor_bias_N")})
+    t = np.arange(1001) * 1e-3
+    payout = 0.05 * np.sin(2 * np.pi * np.outer(t, [0.7, 1.3]))
+    nominal = np.array([90.0, 70.0])
+    together = predicted_tension(per_wire, nominal, t, payout)
+    for j, loop in enumerate(loops):
+        alone = predicted_tension(loop, nominal[j:j + 1], t, payout[:, j:j + 1])
+        np.testing.assert_allclose(together[:, j], alone[:, 0], rtol=0.0, atol=1e-12)
+    assert abs(together[0, 0] - together[0, 1] - 20.0 + 0.3) < 1e-12    # each its own sensor bias
+    np.testing.assert_allclose(per_wire.ripple_gain_kg, [loop.ripple_gain_kg for loop in loops], rtol=1e-15)

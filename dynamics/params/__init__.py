@@ -21,6 +21,7 @@ from dynamics.params.rig import (
     SuspensionMount,
     TensionLoopParams,
     WireParams,
+    ripple_gain_kg,
 )
 from dynamics.params.robot import N_ARM_JOINTS, ArmParams, BaseParams, RobotParams, TwoLinkParams
 from dynamics.params.system import SystemParams, check_wires_can_hold
@@ -43,5 +44,6 @@ __all__ = [
     "WireParams",
     "check_wires_can_hold",
     "kgf_to_newton",
+    "ripple_gain_kg",
     "newton_to_kgf",
 ]

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
 
 from dynamics.params.checks import (
     as_float_tuples,
@@ -107,16 +110,18 @@ class TensionLoopParams:
         return (1.0 - self.friction_compensation) * self.pulley_friction_N
 
     @property
-    def overshoot(self) -> float:
-        """Peak of the loop's step response relative to its final value (-)."""
-        zeta = min(self.damping_ratio, 0.999999)
-        return 1.0 + math.exp(-zeta * math.pi / math.sqrt(1.0 - zeta**2))
-
-    @property
     def ripple_gain_kg(self) -> float:
-        """Worst tension ripple per unit pay-out acceleration, in N/(m/s²) = kg: the
-        effective mass times the overshoot (the planner's tension model)."""
-        return self.effective_mass_kg * self.overshoot
+        """Worst tension ripple per unit pay-out acceleration, in N/(m/s²) = kg
+        (:func:`ripple_gain_kg`, the planner's tension model)."""
+        return float(ripple_gain_kg(self.effective_mass_kg, self.damping_ratio))
+
+
+def ripple_gain_kg(effective_mass_kg: Any, damping_ratio: Any) -> np.ndarray:
+    """Worst tension ripple per unit pay-out acceleration, in N/(m/s²) = kg, element-wise (per
+    wire): the effective mass times the peak of the second-order loop's step response relative
+    to its final value at ``damping_ratio``."""
+    zeta = np.minimum(np.asarray(damping_ratio, dtype=float), 0.999999)
+    return np.asarray(effective_mass_kg, dtype=float) * (1.0 + np.exp(-zeta * np.pi / np.sqrt(1.0 - zeta**2)))
 
 
 @dataclass(frozen=True)

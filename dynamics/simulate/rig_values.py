@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from dynamics.params import RigParams, TensionLoopParams
+from dynamics.params import RigParams, TensionLoopParams, ripple_gain_kg
 from dynamics.simulate.motor_law import MotorLaw
 from dynamics.simulate.suspension_servo import ServoLaw
 from dynamics.simulate.wire_modes import WireModes
@@ -44,6 +44,12 @@ class TensionLoops:
     residual_friction_N: Any
     friction_velocity_m_s: Any
     sensor_bias_N: Any
+
+    @property
+    def ripple_gain_kg(self) -> np.ndarray:
+        """Worst tension ripple per unit pay-out acceleration of each wire, N/(m/s²) = kg
+        (:func:`dynamics.params.ripple_gain_kg`; numeric fields only)."""
+        return ripple_gain_kg(self.effective_mass_kg, self.damping_ratio)
 
     @classmethod
     def of_params(cls, loop: TensionLoopParams, nw: int) -> TensionLoops:

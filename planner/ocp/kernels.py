@@ -63,10 +63,10 @@ DECISION_QUANTITIES = (Quantity.ARM_POSITION, Quantity.ARM_SPEED)
 
 def rig_parameters(setup: Setup) -> np.ndarray:
     """The rig kernel's parameter input: the rig's sampling period (s), the suspension height
-    (m), the tension loop's ripple gain (kg: N of tension per m/s² of gimbal acceleration)
-    and the nominal wire tensions (N, one per wire)."""
+    (m), then per wire the tension servo's ripple gain (kg: N of tension per m/s² of pay-out
+    acceleration, each wire's own servo) and the nominal tension (N)."""
     rig = setup.rig
-    return np.concatenate([[rig.sample_period_s, rig.suspension_height_m, rig.tension_loop.ripple_gain_kg],
+    return np.concatenate([[rig.sample_period_s, rig.suspension_height_m], setup.rig_values.loops.ripple_gain_kg,
                            np.asarray(setup.nominal_tensions_N, dtype=float)])
 
 
@@ -152,7 +152,8 @@ class PointKernels:
         q, v_arm, a_arm = ca.SX.sym("q", nq), ca.SX.sym("v", n), ca.SX.sym("a", n)
         z = ca.vertcat(q, v_arm, a_arm)
         r = ca.SX.sym("r", self.parameters.size)
-        period, height, ripple, nominal = r[0], r[1], r[2], r[3:]
+        nw = self.n_wires
+        period, height, ripple, nominal = r[0], r[1], r[2:2 + nw], r[2 + nw:]
         motion = zero_momentum_dynamics(sym, robot, q, v_arm, a_arm)
         rig_quantities = [quantity for quantity in self.interval + self.knot
                           if quantity is not Quantity.ARM_TORQUE and quantity not in COLLISION_QUANTITIES]
@@ -168,7 +169,7 @@ class PointKernels:
             horizontal_speed = ca.sqrt(g_dot[0, :] ** 2 + g_dot[1, :] ** 2 + 1e-12)
             expressions: dict[Quantity, ca.SX] = {
                 Quantity.SUSPENSION_ACCELERATION: rig_motion.sigma_ddot, Quantity.SUSPENSION_EFFORT: rig_motion.force,
-                Quantity.WIRE_TENSION: nominal + ripple * rig_motion.g_ddot[2, :].T,
+                Quantity.WIRE_TENSION: nominal - ripple * rig_motion.g_ddot[2, :].T,   # pay-out ℓ = H − g_z
                 Quantity.SUSPENSION_POSITION: rig_motion.sigma, Quantity.SUSPENSION_SPEED: rig_motion.sigma_dot,
                 Quantity.GIMBAL_HEIGHT: g[2, :].T, Quantity.WIRE_INCLINATION: (period * horizontal_speed
                                                                                / (height - g[2, :])).T}

@@ -6,7 +6,7 @@ joint-space arc length in rad (:mod:`~planner.retime.path`).  The limits are the
 quantity's order (:mod:`~planner.retime.quantities`) into the form that needs it:
 
 - order 2 (DD torques, suspension accelerations and forces, the wire-tension ripple
-  ``ripple_gain_kg·g̈_z`` about the nominal tensions): TOPP-RA's canonical rows
+  ``ripple_gain_kg·ℓ̈`` about the nominal tensions, ``ℓ̈ = −g̈_z`` the pay-out acceleration): TOPP-RA's canonical rows
   ``a(s) s̈ + b(s) ṡ² + c(s) ∈ [lower, upper]``;
 - order 1 (arm and suspension speeds, the wire inclination ``atan(Ts·|ġ_xy| / (H_s − g_z))``):
   caps on ``x = ṡ²``;
@@ -32,10 +32,10 @@ from planner.retime.model import PathCoefficients, PathModel
 from planner.retime.path import JointPath
 from planner.retime.quantities import X_CAP, Canonical, Motion
 from planner.retime.settings import RetimeError, RetimeSettings
-from planner.retime.timing import KNOT_STEP_S, RIG_PERIOD_S, Timing, plan_from_timing, round_duration
+from planner.retime.timing import KNOT_STEP_S, Timing, plan_from_timing, round_duration
 
 __all__ = [
-    "CERTIFIED_RATIO", "KERNEL_OUTPUTS", "KNOT_STEP_S", "RIG_PERIOD_S", "X_CAP", "Canonical", "Certificate",
+    "CERTIFIED_RATIO", "KERNEL_OUTPUTS", "KNOT_STEP_S", "X_CAP", "Canonical", "Certificate",
     "JointPath", "LimitFamily", "Motion", "PathCoefficients", "PathKernel", "PathLimits", "PathModel",
     "RetimeError", "RetimeResult", "RetimeSettings", "TabulatedConstraint", "Timing", "bare_toppra", "canonical",
     "certify", "check_path", "load_source", "path_limits", "plan_from_timing", "retime",

@@ -152,8 +152,9 @@ def _tangent_of(angle: np.ndarray) -> np.ndarray:
 
 
 def _ripple_rows(setup: Setup, coefficients: PathCoefficients) -> Rows:
-    """The tension ripple ``ripple_gain_kg · g̈_z`` about the nominal tensions, N."""
-    gain = setup.rig.tension_loop.ripple_gain_kg
+    """The tension ripple about the nominal tensions, N: each wire's ripple gain (kg) times its
+    pay-out acceleration ``ℓ̈ = −g̈_z`` (the pay-out ``ℓ = H − g_z``, as the servo sees it)."""
+    gain = -setup.rig_values.loops.ripple_gain_kg
     a, b, c = coefficients.rows("g_ddot")
     return gain * a[:, :, 2], gain * b[:, :, 2], gain * c[:, :, 2]
 
@@ -161,7 +162,7 @@ def _ripple_rows(setup: Setup, coefficients: PathCoefficients) -> Rows:
 def _tension_response(setup: Setup, motion: Motion) -> np.ndarray:
     """The tension servos' response to the pay-out less the nominal tensions, N (K, nw)."""
     nominal = setup.nominal_tensions_N
-    return predicted_tension(setup.rig.tension_loop, nominal, motion.t, -motion.out["g_dot"][:, :, 2]) - nominal
+    return predicted_tension(setup.rig_values.loops, nominal, motion.t, -motion.out["g_dot"][:, :, 2]) - nominal
 
 
 def _suspension_joints(setup: Setup, q: np.ndarray, rest: dict[str, np.ndarray]) -> np.ndarray:
