@@ -3,12 +3,15 @@
 The OCP imposes its limits at the knots and at the ends of its intervals; between them, and
 on the simulated runs, a limit can be exceeded by a little (a minimum-time plan's joint speed
 by 0.7 %).  Where the verification finds a plan-stage limit missed by at most
-:data:`SMALL_MISS` of its bound's scale, the OCP's bound on that quantity is tightened, column
-by column, by :data:`SAFETY` times the miss, and the plan re-solved warm from the last one,
-for at most :data:`CERTIFICATION_ROUNDS` rounds; the rounds go into ``report.json``.  A larger
-miss, or one that remains after the last round, fails the plan.  A limit of the verification
-only tightens the OCP quantity it names (``dd_torque_rig``, the rig's motor torque, tightens the
-planned torque: the room the rig's feed-forward needs); ``ground_fidelity`` names none.
+:data:`SMALL_MISS` of its bound's scale (:func:`planner.limits.bound_scale`: half the range of
+a two-sided bound, the magnitude of a one-sided one), the OCP's bound on that quantity is
+tightened, column by column, by :data:`SAFETY` times the miss, and the plan re-solved warm from
+the last one, for at most :data:`CERTIFICATION_ROUNDS` rounds; the rounds go into
+``report.json``.  A larger miss (or a value that is not a number), one that remains after the
+last round, or a re-solve that is not feasible fails the plan; the outcome is then the last plan
+verified, with its verification.  A limit of the verification only tightens the OCP quantity it
+names (``dd_torque_rig``, the rig's motor torque, tightens the planned torque: the room the
+rig's feed-forward needs); ``ground_fidelity`` names none.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.limits import Stage, limits_for
+from planner.limits import Stage, bound_scale, limits_for
 from planner.ocp import OCP
 from planner.plan import Plan
 from planner.rig import RigSchedule, plan_rig_schedule
@@ -36,8 +39,8 @@ SAFETY = 1.5
 
 @dataclass(frozen=True)
 class Certified:
-    """The outcome: the last plan, its rig schedule (1 ms) and verification, and the rounds spent
-    (per round: the bounds tightened, limit → column → new OCP bound, and the re-solve)."""
+    """The outcome: the last plan verified, its rig schedule (1 ms) and verification, and the rounds
+    spent (per round: the bounds tightened, limit → column → new OCP bound, and the re-solve)."""
 
     plan: Plan
     schedule: RigSchedule
@@ -54,12 +57,10 @@ def _tighten(setup: Setup, ocp: OCP, verification: Verification) -> dict[str, di
         if quantity not in imposed:
             continue
         below, above = verification.misses.get(entry.name, (np.zeros(0), np.zeros(0)))
-        if not (np.any(below > 0.0) or np.any(above > 0.0)):
+        miss = np.maximum(below, above)
+        if not np.any(np.isnan(miss) | (miss > 0.0)):
             continue
-        lower, upper = entry.bounds_of(setup)
-        scale = np.where(np.isfinite(upper - lower), upper - lower, np.maximum(np.abs(np.where(
-            np.isfinite(upper), upper, lower)), 1.0))
-        if np.any(np.maximum(below, above) > SMALL_MISS * scale):
+        if np.any(np.isnan(miss) | (miss > SMALL_MISS * bound_scale(*entry.bounds_of(setup)))):
             return {}
         planned_lower, planned_upper = ocp.transcription.planning_bounds(quantity)
         new_lower, new_upper = planned_lower + SAFETY * below, planned_upper - SAFETY * above
@@ -80,11 +81,12 @@ def certify(setup: Setup, ocp: OCP, plan: Plan, tracking: bool = False) -> Certi
         tightened = _tighten(setup, ocp, verification)
         if not tightened:
             break
-        plan = ocp.solve(warm_start=plan)
-        rounds.append({"round": len(rounds) + 1, "tightened": tightened, "solver": plan.solver.to_dict(),
-                       "plan": plan.status.value})
-        if not plan.feasible:
+        resolved = ocp.solve(warm_start=plan)
+        rounds.append({"round": len(rounds) + 1, "tightened": tightened, "solver": resolved.solver.to_dict(),
+                       "plan": resolved.status.value})
+        if not resolved.feasible:
             break
+        plan = resolved
         schedule = plan_rig_schedule(setup, plan)
         verification = verify(setup, plan, schedule, tracking=tracking)
     return Certified(plan=plan, schedule=schedule, verification=verification, rounds=tuple(rounds))

@@ -31,8 +31,8 @@ import numpy as np
 
 from planner.setup import Setup
 
-__all__ = ["COLLISION_QUANTITIES", "LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "limit", "limits_for",
-           "rig_torque_bound", "speed_bound", "torque_bound"]
+__all__ = ["COLLISION_QUANTITIES", "LIMITS", "TORQUE_ENVELOPE", "Limit", "Quantity", "Stage", "bound_scale", "limit",
+           "limits_for", "rig_torque_bound", "speed_bound", "torque_bound"]
 
 
 class Quantity(enum.Enum):
@@ -124,6 +124,16 @@ class Limit:
 TORQUE_ENVELOPE = 0.98
 """Fraction of the torque bound the OCP imposes at its knots and interval ends, keeping 2 %
 for the variation of the inverse dynamics between them (checked on the 1 ms grid)."""
+
+
+def bound_scale(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The scale of bounds, per column, in their unit: half the range of a two-sided bound, the
+    magnitude of a one-sided bound (1 where that is 0), which a limit's margins and misses are
+    measured against (the screen, the certification)."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    one_sided = np.abs(np.where(np.isfinite(upper), upper, lower))
+    return np.where(np.isfinite(lower) & np.isfinite(upper), (upper - lower) / 2,
+                    np.where(one_sided > 0, one_sided, 1.0))
 
 
 def torque_bound(setup: Setup) -> np.ndarray:

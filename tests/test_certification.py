@@ -47,3 +47,33 @@ def test_a_large_miss_is_not_tightened_and_fails(min_time_two_link, monkeypatch)
     assert not certified.verification.ok
     assert certified.rounds == ()
     assert "dd_torque" in certified.verification.message
+
+
+@pytest.fixture(scope="module")
+def reach():
+    setup = make_setup(load_scenario("dual-arm-reach"))
+    return setup, build_ocp(setup)
+
+
+def _missing(setup, name: str, column: int, below: float):
+    """A verification whose only miss is ``below`` under the lower bound of ``name``'s ``column``."""
+    columns = len(limit(name).labels(setup))
+    misses = {name: (np.where(np.arange(columns) == column, below, 0.0), np.zeros(columns))}
+    return type("Verification", (), {"misses": misses})()
+
+
+@pytest.mark.parametrize(("miss_m", "tightened"), [(0.001, True), (0.003, False), (0.03, False), (np.nan, False)])
+def test_a_clearance_miss_is_small_only_within_five_percent_of_the_clearance(reach, miss_m, tightened):
+    """The clearance is one-sided (5 cm): 1 mm inside it is small (tightened, re-solved), 3 mm and
+    3 cm are not (the plan fails at once), and a distance that is not a number never passes."""
+    from planner.certification import _tighten
+
+    setup, ocp = reach
+    before = ocp.transcription.planning_bounds(limit("self_collision").quantity)
+    result = _tighten(setup, ocp, _missing(setup, "self_collision", 2, miss_m))
+    assert bool(result) == tightened
+    after = ocp.transcription.planning_bounds(limit("self_collision").quantity)
+    assert np.array_equal(after[0], before[0]) != tightened
+    if tightened:
+        label = limit("self_collision").labels(setup)[2]
+        assert result["self_collision"][label] == pytest.approx(before[0][2] + 1.5 * miss_m)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.limits import COLLISION_QUANTITIES, Quantity
+from planner.limits import COLLISION_QUANTITIES, Quantity, bound_scale
 
 __all__ = ["ALWAYS_SCREENED", "SCREEN_MARGIN", "initial_screen"]
 
@@ -40,11 +40,8 @@ its scale (half the range; the bound's magnitude for a one-sided bound) of its b
 
 def _margins(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Distance of ``values`` (samples, columns) inside their bounds, per column's scale."""
-    finite_lower, finite_upper = np.isfinite(lower), np.isfinite(upper)
-    one_sided = np.where(finite_upper, np.abs(upper), np.abs(lower))
-    scale = np.where(finite_lower & finite_upper, (upper - lower) / 2, np.where(one_sided > 0, one_sided, 1.0))
     margin = np.minimum(values - lower, upper - values)
-    return np.where(np.isnan(margin), -np.inf, margin) / np.maximum(scale, 1e-12)
+    return np.where(np.isnan(margin), -np.inf, margin) / np.maximum(bound_scale(lower, upper), 1e-12)
 
 
 def initial_screen(values: dict[Quantity, np.ndarray], bounds: Bounds) -> frozenset[Quantity]:
