@@ -32,6 +32,8 @@ class RigFeedforward:
     - tau_rig: what the rig's DD motors apply (K−1, n) N·m.
     - ground: the open-loop replay of ``tau_rig`` on the rig model (every 1 ms step recorded).
     - predictions: rig simulations spent (the prediction along the plan, then re-predictions).
+    - problems: what kept the schedule from being compensated (a prediction that stopped), empty
+      where none did; the verification fails on them.
     """
 
     t: np.ndarray
@@ -39,6 +41,7 @@ class RigFeedforward:
     tau_rig: np.ndarray
     ground: GroundResult
     predictions: int
+    problems: tuple[str, ...] = ()
 
     @property
     def extra_torque_Nm(self) -> np.ndarray:
@@ -62,6 +65,8 @@ def rig_feedforward(setup: Setup, t: np.ndarray, tau_plan: np.ndarray, a_arm: np
     prediction = predict_rig_disturbance(robot, rig, setup.arms, t, a_arm, q0, v0, tensions_N=setup.nominal_tensions_N,
                                          rig_values=values)
     disturbance = prediction.force_Nm if prediction.ok else np.zeros((t.size, tau_plan.shape[1]))
+    problems = () if prediction.ok else (f"the rig's disturbance prediction stopped ({prediction.message}): the "
+                                         "motor schedule is the planned torques, uncompensated",)
 
     def replay(tau: np.ndarray) -> GroundResult:
         return simulate_ground(robot, rig, setup.arms, TorqueSeries(t[:-1], tau), span, q0, v0, dt=dt,
@@ -69,9 +74,10 @@ def rig_feedforward(setup: Setup, t: np.ndarray, tau_plan: np.ndarray, a_arm: np
 
     tau = tau_plan - held(disturbance)
     ground = replay(tau)
-    for _ in range(rounds):
-        if not ground.ok:
-            break
+    predictions = 1
+    while predictions <= rounds and ground.ok:
         tau = tau_plan - held(ground.rig_force)
         ground = replay(tau)
-    return RigFeedforward(t=t, tau_plan=np.asarray(tau_plan), tau_rig=tau, ground=ground, predictions=rounds + 1)
+        predictions += 1
+    return RigFeedforward(t=t, tau_plan=np.asarray(tau_plan), tau_rig=tau, ground=ground, predictions=predictions,
+                          problems=problems)

@@ -158,6 +158,7 @@ def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, f
     robot = setup.robot
     arm_q, arm_v = robot.arm_q_indices, robot.arm_v_indices
     both_t = np.concatenate([space.t, ground.t])
+    common = _common(space.q, ground.q)
     return {
         Quantity.ARM_TORQUE: (space.tau, space.t),
         Quantity.RIG_TORQUE: (ground.tau, ground.t),
@@ -171,8 +172,8 @@ def _observations(setup: Setup, space: SimulationResult, ground: GroundResult, f
         Quantity.GIMBAL_HEIGHT: (fine.gimbal_xyz[:, :, 2], fine.t),
         Quantity.WIRE_INCLINATION: (ground.wire_inclination, ground.t),
         Quantity.WIRE_TENSION: (ground.wire_tension, ground.t),
-        Quantity.GROUND_JOINT_ERROR: (ground.q[:, arm_q] - space.q[:, arm_q], ground.t),
-        Quantity.GROUND_EE_ERROR: (ee_distance, ground.t[::EE_EVERY]),
+        Quantity.GROUND_JOINT_ERROR: (ground.q[:common, arm_q] - space.q[:common, arm_q], ground.t[:common]),
+        Quantity.GROUND_EE_ERROR: (ee_distance, ground.t[::EE_EVERY][:ee_distance.shape[0]]),
     }
 
 
@@ -191,6 +192,12 @@ def _limits(setup: Setup, space: SimulationResult, ground: GroundResult, fine: R
         misses[entry.name] = (np.maximum((lower - values).max(axis=0), 0.0),
                               np.maximum((values - upper).max(axis=0), 0.0))
     return reports, misses
+
+
+def _common(*series: np.ndarray) -> int:
+    """Samples (from the first) that every series of one grid has: a run that stopped early
+    (reported as such) is compared on the time it ran."""
+    return min(values.shape[0] for values in series)
 
 
 def _joint_error(arm_q: np.ndarray, space: SimulationResult, ground: SimulationResult) -> float:
@@ -239,7 +246,8 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         ground = feedforward.ground if not tracking and schedule is None else \
             on_rig(_controlled(setup, planned, rig_series, tracking))
         ee_space, ee_ground = ee_positions(setup, space.q[::EE_EVERY]), ee_positions(setup, ground.q[::EE_EVERY])
-        ee_distance = np.linalg.norm(ee_ground - ee_space, axis=-1)
+        ee_common = _common(ee_space, ee_ground)
+        ee_distance = np.linalg.norm(ee_ground[:ee_common] - ee_space[:ee_common], axis=-1)
         collisions = _collision_observations(along_plan, _distances(setup, ground.q, ground.suspension_q), fine,
                                              ground)
         reports, misses = _limits(setup, space, ground, fine, ee_distance, collisions)
@@ -247,9 +255,10 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
+    flown, tested = _common(space.q, planned.q), _common(space.q, ground.q)
     fidelity = {
-        "max_joint_error_plan_vs_space_rad": float(np.abs(space.q[:, arm_q] - planned.q[:, arm_q]).max()),
-        "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:, arm_q] - ground.q[:, arm_q]).max()),
+        "max_joint_error_plan_vs_space_rad": float(np.abs(space.q[:flown, arm_q] - planned.q[:flown, arm_q]).max()),
+        "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:tested, arm_q] - ground.q[:tested, arm_q]).max()),
         "max_ee_error_space_vs_ground_m": float(ee_distance.max()),
         "max_joint_error_space_vs_ground_uncompensated_rad": _joint_error(arm_q, space, uncompensated),
         "worst_case_joint_error_space_vs_ground_rad": max(corner_error.values(), default=0.0),
@@ -257,7 +266,7 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
         "base_attitude_drift_rad": drift,
         "planned_base_attitude_drift_rad": planned_drift,
     }
-    problems = [limit.describe() for limit in limits if not limit.ok]
+    problems = [limit.describe() for limit in limits if not limit.ok] + list(feedforward.problems)
     problems += [f"simulation stopped: {r.message}" for r in (space, ground) if not r.ok]
     problems += [f"rig event {e.kind} on {e.name} at {e.time_s:.3f} s" for e in ground.events]
     message = "every limit holds on the 1 ms grid" if not problems else "; ".join(problems)
