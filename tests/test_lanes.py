@@ -231,7 +231,7 @@ def test_the_verification_with_its_replays_beside_it_is_the_one_in_one_process(m
     one, two = _verification(monkeypatch, 1), _verification(monkeypatch, 2)
     assert one.ok and two.ok
     assert one.fidelity == two.fidelity
-    assert one.corner_errors == two.corner_errors and len(one.corner_errors) == 8
+    assert one.corner_errors == two.corner_errors and len(one.corner_errors) == 16   # 2^4 vertices
     assert [(r.name, r.worst, r.where) for r in one.limits] == [(r.name, r.worst, r.where) for r in two.limits]
     np.testing.assert_array_equal(one.q_ground, two.q_ground)
     np.testing.assert_array_equal(one.q_space, two.q_space)
