@@ -99,7 +99,7 @@ def test_retimed_min_time_path_is_within_a_few_percent_of_the_ocp(two_link) -> N
     setup = make_setup(load_scenario("two-link-point-to-point", ["duration=min"]))
     result = retime(setup, JointPath.from_plan(minimum, setup.robot), RetimeSettings(gridpoints=100), kernel)
     assert result.plan.feasible
-    ocp_duration = round_duration(minimum.duration_s)
+    ocp_duration = round_duration(minimum.duration_s, setup.rig.sample_period_s)
     assert result.plan.duration_s <= ocp_duration * (1.0 + TOLERANCES["min_time_excess"])
 
 

@@ -42,7 +42,7 @@ def check_path(model: PathModel, samples: int = 2001) -> None:
             raise InputError(f"the suspension arms cannot follow the path {where(int(error.sample or 0))}: "
                              f"{error}") from error
         lower, upper = entry.bounds_of(setup)
-        outside = (values < lower - PATH_TOLERANCE) | (values > upper + PATH_TOLERANCE)
+        outside = ~((values >= lower - PATH_TOLERANCE) & (values <= upper + PATH_TOLERANCE))   # NaN is outside
         bad = np.flatnonzero(np.any(outside, axis=1))
         if bad.size:
             k = int(bad[0])

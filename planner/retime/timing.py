@@ -16,11 +16,8 @@ import numpy as np
 from planner.plan import LimitReport, Plan, PlanStatus, SolverStats
 from planner.retime.model import PathModel
 
-RIG_PERIOD_S = 0.01
-"""Durations are rounded up to a multiple of the rig's 10 ms sampling period, s."""
-
 KNOT_STEP_S = 0.005
-"""Knot spacing of a retimed Plan, s (divides RIG_PERIOD_S)."""
+"""Knot spacing of a retimed Plan, s (divides the rig's sampling period, 10 ms)."""
 
 
 @dataclass(frozen=True)
@@ -54,9 +51,9 @@ class Timing:
         return self.s[i] + sd[i] * tau + 0.5 * u[i] * tau**2, sd[i] + u[i] * tau, u[i]
 
 
-def round_duration(duration_s: float) -> float:
-    """``duration_s`` rounded up to a multiple of the rig's 10 ms period."""
-    return max(1, math.ceil(duration_s / RIG_PERIOD_S - 1e-9)) * RIG_PERIOD_S
+def round_duration(duration_s: float, period_s: float) -> float:
+    """``duration_s`` rounded up to a multiple of the rig's sampling period ``period_s`` (s)."""
+    return max(1, math.ceil(duration_s / period_s - 1e-9)) * period_s
 
 
 def _minimum_jerk_rate(tau: np.ndarray) -> np.ndarray:
@@ -66,12 +63,12 @@ def _minimum_jerk_rate(tau: np.ndarray) -> np.ndarray:
 
 def plan_from_timing(model: PathModel, timing: Timing, status: PlanStatus, message: str,
                      limits: tuple[LimitReport, ...], solver: SolverStats) -> Plan:
-    """The Plan of a timed path: duration rounded up to 10 ms (time scaled), knots every
+    """The Plan of a timed path: duration rounded up to the rig's period (time scaled), knots every
     5 ms, arm knots integrated consistently (trapezoid of the exact rates, ending exactly at the
     path's end), the base at its s-parametrised pose."""
     robot = model.setup.robot
     arm_q = robot.arm_q_indices
-    duration = round_duration(timing.duration_s)
+    duration = round_duration(timing.duration_s, model.setup.rig.sample_period_s)
     scale = duration / timing.duration_s
     count = int(round(duration / KNOT_STEP_S))
     t = np.linspace(0.0, duration, count + 1)
