@@ -50,7 +50,7 @@ def _measure(setup, kernel: PathKernel, plan: Plan) -> dict[str, float | bool]:
 
 
 def compare(name: str) -> dict[str, dict[str, float | bool] | None]:
-    """The three methods on one built-in path."""
+    """The four methods (:data:`METHODS`) on one built-in path."""
     setup = make_setup(load_scenario(name))
     kernel = PathKernel(setup)
     fixed = build_ocp(setup).solve()

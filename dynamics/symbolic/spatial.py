@@ -118,11 +118,6 @@ class Placement:
     def apply_point(self, point: ca.SX) -> ca.SX:
         return self.translation + ca.mtimes(self.rotation, point)
 
-    def motion_to_parent(self, m: ca.SX) -> ca.SX:
-        angular = ca.mtimes(self.rotation, ang(m))
-        linear = ca.mtimes(self.rotation, lin(m)) + ca.cross(self.translation, angular)
-        return ca.vertcat(linear, angular)
-
     def motion_to_child(self, m: ca.SX) -> ca.SX:
         rotation_t = self.rotation.T
         linear = lin(m) - ca.cross(self.translation, ang(m))

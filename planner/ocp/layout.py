@@ -134,11 +134,6 @@ class StageRows:
         """Rows present."""
         return sum(int(group.value.numel()) for group in self.groups)
 
-    @property
-    def full_count(self) -> int:
-        """Rows of the full NLP."""
-        return sum(group.full for group in self.groups)
-
     def vector_jacobian(self, lam: ca.MX, lam_f: ca.MX) -> ca.MX:
         """Σ Jᵀλ over the groups (``lam`` this stage's multipliers) plus ``lam_f`` times the
         gradient of the objective's torque terms."""
