@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 import planner.limits
-from dynamics.collision import collision_distances_symbolic, exact_distances
+from dynamics.collision import CollisionScene, collision_distances_symbolic, exact_distances
 from dynamics.symbolic import SymbolicModel
 from planner.cli import main
 from planner.errors import InputError
@@ -22,6 +22,7 @@ from planner.ocp.guess import GUESS_EXTRA_CLEARANCE_M, clear_goal, minimum_jerk
 from planner.pipeline import build_ocp, goal_of, make_setup, ocp_settings
 from planner.problem import load_scenario
 from planner.retime import JointPath, PathKernel, PathModel, check_path
+from planner.rig import plan_rig_schedule
 
 FAMILIES = {Quantity.SELF_COLLISION: "self_collision", Quantity.WIRE_INTERFERENCE: "wire_interference",
             Quantity.SUSPENSION_COLLISION: "suspension_collision"}
@@ -116,8 +117,16 @@ def test_a_solve_started_inside_a_collision_returns_and_is_not_feasible_while_it
     clear = ocp.solve()
     plan = ocp.solve(warm_start=dataclasses.replace(clear, decision=colliding, multipliers=None))
     assert "ipopt, not fatrop" in plan.solver.return_status
-    reports = {limit.name: limit for limit in plan.limits}
-    assert not plan.feasible or all(reports[family].ok for family in FAMILIES.values())
+    if plan.feasible:   # then clear by the exact distances at its knots, not by its own reports only
+        schedule = plan_rig_schedule(cross, plan)
+        at_knots = np.searchsorted(schedule.t, plan.t_knots - 1e-9)
+        scene = CollisionScene(cross.robot, cross.arms, cross.rig, cross.collision)
+        exact = scene.distances(plan.q_knots, schedule.suspension_q[at_knots])
+        for family in FAMILIES.values():
+            clearance = planner.limits.limit(family).bounds_of(cross)[0]
+            assert np.all(exact[family][0] >= clearance - 2e-3), family
+    else:               # (15 iterations from inside the collision: not converged) and says what it misses
+        assert "limits not met" in plan.message
 
 
 def test_the_retimer_refuses_a_path_through_a_collision(cross, monkeypatch):

@@ -94,8 +94,8 @@ def test_dual_arm_reach_is_free_floating_with_targets_10_to_30_cm_away() -> None
 def test_two_link_goal_is_the_papers_joint_move() -> None:
     scenario = load_scenario("two-link-point-to-point")
     assert scenario.robot == "two-link" and scenario.base == "fixed"
-    assert scenario.goal["arm"].joints_rad == (-0.32, 0.78)
-    np.testing.assert_allclose(resolve_targets(scenario).goal_q, [-0.32, 0.78])
+    assert scenario.goal["arm"].joints_rad == (0.32, -0.78)
+    np.testing.assert_allclose(resolve_targets(scenario).goal_q, [0.32, -0.78])
 
 
 # --- IK -----------------------------------------------------------------------------
