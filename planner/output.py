@@ -18,21 +18,19 @@ those of dead processes, of its own kind (``run`` or ``file``) only.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import errno
-import functools
 import json
 import os
 import re
 import shutil
 import stat
-import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from planner.errors import InputError
+from planner.errors import InputError, printable
+from planner.rename import RENAME_EXCHANGE, RENAME_NOREPLACE
+from planner.rename import rename2 as _rename2
 
 MARKER = ".spacebed-run"
 """Name of the marker file in every run folder."""
@@ -53,9 +51,6 @@ _OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCE
                             errno.ENAMETOOLONG, errno.EEXIST, errno.ENOTDIR, errno.EISDIR, errno.EXDEV})
 """OSErrors that say something about the output location, not about the program."""
 
-_AT_FDCWD = -100
-_RENAME_NOREPLACE = 1
-_RENAME_EXCHANGE = 2
 
 
 def version() -> str:
@@ -222,15 +217,33 @@ def check_out_folder(out: str | Path, option: str = "--out") -> Path:
 # --- writers --------------------------------------------------------------------------
 
 
+_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})  # a full disk or quota: free space
+_STAGING_NAME = re.compile(r"\..*\.spacebed-(run|file)\.\d+\.")
+
+
+def _shown_path(filename: object, out: str | Path) -> str:
+    """The user's path for an OSError's ``filename``: ``out`` for none, a path through a hidden
+    staging name (``.NAME.spacebed-ROLE.PID.XXXXXXXX``) as the same path under ``out``."""
+    if not isinstance(filename, str | bytes):
+        return str(out)
+    parts = Path(os.fsdecode(filename)).parts
+    hidden = [i for i, part in enumerate(parts) if _STAGING_NAME.match(part)]
+    return str(Path(out, *parts[hidden[-1] + 1:]) if hidden else Path(*parts))
+
+
 @contextlib.contextmanager
 def _output_errors(option: str, out: str | Path) -> Iterator[None]:
-    """Turn an OSError about the output location (disk full, read-only, ...) into an InputError."""
+    """Turn an OSError about the output location (disk full, read-only, ...) into an InputError
+    naming ``out`` (never a hidden staging path), the cause and its errno."""
     try:
         yield
     except OSError as error:
         if error.errno not in _OUTPUT_ERRNOS:
             raise
-        raise InputError(f"{option} {out}: cannot write: {error.strerror} ({error.filename})") from error
+        hint = "; free some space or give another location" if error.errno in _FULL_ERRNOS else ""
+        raise InputError(f"{option} {printable(str(out))}: cannot write: {error.strerror} "
+                         f"({errno.errorcode.get(error.errno, error.errno)}) writing "
+                         f"{printable(_shown_path(error.filename, out))}{hint}") from error
 
 
 def _temp_base(name: str, role: str) -> str:
@@ -273,38 +286,9 @@ def remove_leftovers(target: Path, role: str) -> list[Path]:
     return removed
 
 
-@functools.cache
-def _renameat2() -> Callable[..., int] | None:
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
-    except OSError:
-        return None
-    function = getattr(libc, "renameat2", None)
-    if function is None:
-        return None
-    function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    function.restype = ctypes.c_int
-    return function
-
-
-def _rename2(source: Path, target: Path, flags: int) -> bool:
-    """``renameat2(source, target, flags)``; False where the system or the filesystem lacks it."""
-    function = _renameat2()
-    if function is None:
-        return False
-    if function(_AT_FDCWD, os.fsencode(source), _AT_FDCWD, os.fsencode(target), flags) == 0:
-        return True
-    code = ctypes.get_errno()
-    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
-        return False
-    raise OSError(code, os.strerror(code), str(source), None, str(target))
-
-
 def _rename_no_replace(source: Path, target: Path) -> None:
     """Rename, failing with FileExistsError if ``target`` exists."""
-    if _rename2(source, target, _RENAME_NOREPLACE):
+    if _rename2(source, target, RENAME_NOREPLACE):
         return
     if os.path.lexists(target):
         raise FileExistsError(errno.EEXIST, "exists", str(target))
@@ -313,7 +297,7 @@ def _rename_no_replace(source: Path, target: Path) -> None:
 
 def _swap_in(staging: Path, target: Path) -> None:
     """Put ``staging`` at ``target``; the old ``target`` ends up at ``staging`` (removed by the caller)."""
-    if _rename2(staging, target, _RENAME_EXCHANGE):
+    if _rename2(staging, target, RENAME_EXCHANGE):
         return
     aside = staging.with_name(staging.name + "-old")
     os.rename(target, aside)

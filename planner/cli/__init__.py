@@ -6,7 +6,8 @@ export-urdf, summary; their handlers are :mod:`planner.cli.commands`.
 Exit codes: 0 ok, 1 infeasible plan or failed check, 2 bad input (named on stderr),
 3 internal error (a one-line summary on stderr, the traceback saved to a file whose
 path is printed), 130 interrupted (Ctrl-C), 141 output pipe closed, 143 terminated
-(SIGTERM, in the ``spacebed`` executable).  Output locations
+(SIGTERM, in the ``spacebed`` executable); standard output that cannot be written (a full
+disk or device) is exit 2 with one line on stderr.  Output locations
 are checked before any work starts (:mod:`planner.output`).
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import errno
 import os
 import signal
 import sys
@@ -22,9 +24,9 @@ import tempfile
 import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
 from dynamics.errors import CompileError
 from planner.cli import commands
@@ -40,7 +42,7 @@ from planner.cli.commands import (
 from planner.errors import InputError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK",
-           "EXIT_TERMINATED", "Terminated", "main",
+           "EXIT_TERMINATED", "StdoutError", "Terminated", "main",
            "run"]
 
 DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
@@ -160,6 +162,66 @@ def _terminate(_signal: int, _frame: object) -> None:
     raise Terminated
 
 
+class StdoutError(Exception):
+    """Standard output could not be written (a full disk or device, an I/O error); not a closed
+    pipe, which is exit 141.  Carries the OSError."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(f"cannot write standard output: {error.strerror or error} "
+                         f"({errno.errorcode.get(error.errno or 0, error.errno)})")
+
+
+class _GuardedStdout:
+    """``sys.stdout`` while a command runs: a failed write or flush raises :class:`StdoutError`
+    (a closed pipe stays BrokenPipeError), so that it is not taken for an internal error."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        with self._guard():
+            return self._stream.write(text)
+
+    def flush(self) -> None:
+        with self._guard():
+            self._stream.flush()
+
+    @staticmethod
+    @contextlib.contextmanager
+    def _guard() -> Iterator[None]:
+        try:
+            yield
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise StdoutError(error) from error
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._stream, name)
+
+
+def _say(text: str) -> None:
+    """``text`` on stderr; a stderr that cannot be written is given up on (the exit code still says)."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        print(text, file=sys.stderr, flush=True)
+
+
+def _handle(args: argparse.Namespace) -> int:
+    """Run the command with stdout guarded, flushed before the exit code is returned."""
+    from planner.lanes import process_count  # here: every command's start-up need not import it
+    process_count()   # SPACEBED_PROCESSES checked before any work
+    stdout = sys.stdout
+    if stdout is None:
+        return int(args.handler(args))
+    sys.stdout = _GuardedStdout(stdout)
+    try:
+        code = int(args.handler(args))
+        sys.stdout.flush()
+        return code
+    finally:
+        sys.stdout = stdout
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (module docstring)."""
     arguments = list(sys.argv[1:] if argv is None else argv)
@@ -168,30 +230,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
         return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     try:
-        from planner.lanes import process_count  # here: every command's start-up need not import it
-        process_count()   # SPACEBED_PROCESSES checked before any work
-        return int(args.handler(args))
+        return _handle(args)
     except InputError as error:
-        print(f"spacebed: error: {error}", file=sys.stderr)
+        _say(f"spacebed: error: {error}")
+        return EXIT_BAD_INPUT
+    except StdoutError as error:
+        _say(f"spacebed: error: {error}")
+        _silence_stdout()   # what is still buffered must not fail again at exit
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("spacebed: interrupted", file=sys.stderr)
+        _say("spacebed: interrupted")
         return EXIT_INTERRUPTED
     except Terminated:
-        print("spacebed: terminated", file=sys.stderr)
+        _say("spacebed: terminated")
         return EXIT_TERMINATED
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_BROKEN_PIPE
     except CompileError as error:
-        print(f"spacebed: internal error: compiling the dynamics kernels failed: {error}"
-              + (f" (command: {error.command})" if error.command else "")
-              + f"; traceback in {_save_traceback(error, arguments)}", file=sys.stderr)
+        _say(f"spacebed: internal error: compiling the dynamics kernels failed: {error}"
+             + (f" (command: {error.command})" if error.command else "")
+             + f"; traceback in {_save_traceback(error, arguments)}")
         return EXIT_INTERNAL
     except Exception as error:
         summary = str(error).strip().splitlines()[0][:300] if str(error).strip() else "(no message)"
-        print(f"spacebed: internal error: {type(error).__name__}: {summary}; traceback in "
-              f"{_save_traceback(error, arguments)}", file=sys.stderr)
+        _say(f"spacebed: internal error: {type(error).__name__}: {summary}; traceback in "
+             f"{_save_traceback(error, arguments)}")
         return EXIT_INTERNAL
 
 
@@ -221,6 +285,11 @@ def run() -> NoReturn:
         except BrokenPipeError:
             _silence_stdout()
             code = EXIT_BROKEN_PIPE
-        except (OSError, ValueError):
+        except OSError as error:
+            if stream is sys.stdout and code == EXIT_OK:
+                _say(f"spacebed: error: {StdoutError(error)}")
+                _silence_stdout()
+                code = EXIT_BAD_INPUT
+        except ValueError:
             pass
     os._exit(code)

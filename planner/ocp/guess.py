@@ -15,6 +15,16 @@ smooth distance is flat), with an elastic slack on the distance rows so that it 
 problem infeasible (dual-arm-cross: 21 iterations, a few hundredths of a second).  Where no clear
 posture is found the IK goal stays: the solve then starts infeasible and :class:`planner.ocp.OCP`
 uses IPOPT, which returns.
+
+The guess must also be a point where every row has a value: the suspension arms' closed-form IK
+has none where a gimbal passes inside a suspension joint's offset circle, and a guess through such
+a posture made every solve stop at its start (IPOPT: Invalid_Number_Detected) with NaN limits.  So
+the goal posture returned is one whose joint-space segment from the start keeps every row kernel
+finite (checked at :data:`PATH_SAMPLES` points), the clear goal first, then the IK goal; where
+neither is, the goal is refused (exit 2, naming it and the suspension arm that cannot follow; a
+guess holding the start instead was seen to keep the solver going for minutes).  The clear goal's
+own IPOPT rejects trial steps into such postures (their NaN is expected there, so CasADi's
+evaluation warnings are off).
 """
 
 from __future__ import annotations
@@ -26,9 +36,10 @@ from planner.ocp.bounds import Bounds, kernel_bounds
 from planner.ocp.kernels import PointKernels
 from planner.ocp.layout import Layout
 from planner.ocp.settings import Goal
+from planner.problem import refuse_guess_path
 from planner.setup import Setup
 
-__all__ = ["GUESS_EXTRA_CLEARANCE_M", "clear_goal", "minimum_jerk"]
+__all__ = ["GUESS_EXTRA_CLEARANCE_M", "PATH_SAMPLES", "clear_goal", "minimum_jerk", "undefined_along"]
 
 GUESS_EXTRA_CLEARANCE_M = 0.01
 """Distance in m the clear goal keeps beyond the OCP's planning bound on every collision pair, so
@@ -40,6 +51,9 @@ a millimetre of missing clearance costs as much as a 1 rad² change of posture."
 
 _POSITION_TOLERANCE_M = 1e-6
 """End-effector position error in m the clear goal may keep."""
+
+PATH_SAMPLES = 201
+"""Evenly spaced points of the segment start → goal posture at which the row kernels must be finite."""
 
 
 def minimum_jerk(layout: Layout, start_q: np.ndarray, goal_q: np.ndarray, arm_q: np.ndarray,
@@ -58,9 +72,38 @@ def minimum_jerk(layout: Layout, start_q: np.ndarray, goal_q: np.ndarray, arm_q:
     return layout.pack(Q, V, A, duration_s)
 
 
+def undefined_along(setup: Setup, kernels: PointKernels, goal_q: np.ndarray) -> float | None:
+    """The share of the way (0..1) of the first of :data:`PATH_SAMPLES` points of the joint-space
+    segment from the start posture to ``goal_q`` (nq,), at rest, where a row kernel is not finite
+    (the postures a minimum-jerk guess towards ``goal_q`` passes through); None where all are."""
+    start = np.asarray(setup.targets.start_q, dtype=float)
+    share = np.linspace(0.0, 1.0, PATH_SAMPLES)
+    n = len(setup.robot.arm_joint_names)
+    points = np.hstack([start + share[:, None] * (np.asarray(goal_q, dtype=float) - start),
+                        np.zeros((PATH_SAMPLES, 2 * n))])
+    finite = np.ones(PATH_SAMPLES, dtype=bool)
+    for kernel in kernels.row_kernels:
+        finite &= np.all(np.isfinite(np.asarray(kernel.value.map(PATH_SAMPLES)(points.T, kernels.parameters))), axis=0)
+    return None if finite.all() else float(share[np.argmin(finite)])
+
+
 def clear_goal(setup: Setup, kernels: PointKernels, goal: Goal, goal_q: np.ndarray, bounds: Bounds) -> np.ndarray:
-    """``goal_q`` (nq,) where it meets the collision limits ``bounds`` impose on the collision
-    kernel's rows, else the nearest arm posture that does (see the module), else ``goal_q``."""
+    """The posture (nq,) the guess heads for: ``goal_q`` where it meets the collision limits
+    ``bounds`` impose on the collision kernel's rows, else the nearest arm posture that does (see
+    the module), else ``goal_q``; of those the first whose segment from the start has finite rows
+    (:func:`undefined_along`).  Where neither has, raises UnreachableTargetError naming the goal
+    (:func:`planner.problem.refuse_guess_path`)."""
+    for candidate in (_clear_posture(setup, kernels, goal, goal_q, bounds), goal_q):
+        if undefined_along(setup, kernels, candidate) is None:
+            return candidate
+    share = undefined_along(setup, kernels, goal_q) or 0.0
+    start = np.asarray(setup.targets.start_q, dtype=float)
+    refuse_guess_path(setup.scenario, setup.robot, setup.arms, start + share * (goal_q - start), share)
+
+
+def _clear_posture(setup: Setup, kernels: PointKernels, goal: Goal, goal_q: np.ndarray, bounds: Bounds
+                   ) -> np.ndarray:
+    """``goal_q`` where it meets the collision limits, else the nearest clear posture, else ``goal_q``."""
     kernel = next((k for k in kernels.row_kernels if k.kind == "collision"), None)
     if kernel is None:
         return goal_q
@@ -88,7 +131,8 @@ def clear_goal(setup: Setup, kernels: PointKernels, goal: Goal, goal_q: np.ndarr
     start = np.clip(np.asarray(setup.targets.start_q, dtype=float)[arm_q], lbx, ubx)
     objective = ca.sumsqr(x - ca.DM(goal_q[arm_q])) + _SLACK_WEIGHT_PER_M * slack
     solver = ca.nlpsol("clear_goal", "ipopt", {"x": ca.vertcat(x, slack), "f": objective, "g": g},
-                       {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 300,
+                       {"print_time": False, "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                        "ipopt.max_iter": 300,
                         "ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-8})
     initial = np.asarray(goal_q, dtype=float).copy()
     initial[arm_q] = start

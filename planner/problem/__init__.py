@@ -79,7 +79,7 @@ from planner.problem.schema import (
     TENSION_LOOP_RANGES,
     TOP_KEYS,
 )
-from planner.problem.targets import ResolvedTargets, check_clear, resolve_targets
+from planner.problem.targets import ResolvedTargets, check_clear, refuse_guess_path, resolve_targets
 from planner.problem.timing import FINE_STEP_S, KNOT_CANDIDATES, MAX_DURATION_S, knot_candidates, least_duration_s
 
 __all__ = [
@@ -88,5 +88,5 @@ __all__ = [
     "LIMIT_RANGES", "MAX_DURATION_S", "MAX_WEIGHT", "MINIMUM_TIME", "RIG_EXTENT_M", "RIG_KEYS", "TENSION_LOOP_RANGES",
     "TOP_KEYS", "TWO_LINK_ARM", "ArmGoal", "Limits", "ResolvedTargets", "RigUncertainty", "RobotArm", "Scenario",
     "Weights", "builtin_scenarios", "highest_gimbal_m", "knot_candidates", "least_duration_s", "load_scenario",
-    "check_clear", "resolve_targets", "robot_arms", "scenario_from_resolved",
+    "check_clear", "refuse_guess_path", "resolve_targets", "robot_arms", "scenario_from_resolved",
 ]

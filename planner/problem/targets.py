@@ -13,13 +13,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import pinocchio as pin
 
 from dynamics.collision import CollisionScene
 from dynamics.errors import SuspensionReachError
-from dynamics.geometry import CollisionModel
+from dynamics.geometry import Box, Capsule, CollisionModel
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
@@ -137,6 +138,29 @@ def resolve_targets(scenario: Scenario, robot: RobotModel | None = None) -> Reso
     return ResolvedTargets(start_q, goal_q, ())
 
 
+def refuse_guess_path(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm, ...], q: np.ndarray,
+                      share: float) -> NoReturn:
+    """Raise UnreachableTargetError for the goal (the last waypoint) whose straight joint-space
+    motion from the start passes the posture ``q`` (nq,), ``share`` (0..1) of the way, where a
+    suspension arm cannot follow the gimbals: the OCP's initial guess has no value there."""
+    ctx = _context_of(scenario)
+    gimbals = gimbal_positions(robot, robot.model.createData(), q)
+    arm_of_frame = {g: arm.name for arm in robot_arms(robot) for g in arm.gimbal_frames}
+    keys = ({a.name: (f"waypoints[{len(scenario.waypoints) - 1}]", list(scenario.waypoints[-1]))
+             for a in robot_arms(robot)} if scenario.waypoints else _goal_keys(scenario))
+    why, key, value = "the suspension kinematics have no value there", *next(iter(keys.values()))
+    for i, suspension in enumerate(arms):
+        try:
+            suspension.inverse_kinematics(gimbals[2 * i: 2 * i + 2])
+        except SuspensionReachError as error:
+            why, (key, value) = str(error), keys[arm_of_frame[robot.gimbal_frames[2 * i]]]
+            break
+    ctx.unreachable(key, value, f"the straight joint-space motion from the start to this goal's posture (the "
+                    f"planner's initial guess) passes {share:.0%} of the way a posture the suspension arms cannot "
+                    f"follow ({why}): allowed only goals whose straight motion from the start they can follow; "
+                    f"route the motion with waypoints")
+
+
 def check_clear(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm, ...], collision: CollisionModel,
                 targets: ResolvedTargets) -> None:
     """Raise ScenarioError where a posture the scenario gives itself (the start, a waypoint, the
@@ -151,6 +175,8 @@ def check_clear(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm
                          targets.goal_q))
     if not any(collision.families.values()):
         return
+    if not scenario.waypoints:
+        _check_targets_off_base(scenario, robot, collision, targets)
     scene = CollisionScene(robot, arms, scenario.rig_params(), collision)
     clearance = scenario.limits.clearance_m
     ctx = _context_of(scenario)
@@ -163,3 +189,66 @@ def check_clear(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm
                 ctx.fail(key, value, f"this posture puts {labels[j]} {float(distances[0, j]):.4g} m apart "
                          f"({family}): allowed only postures that keep every pair at least the clearance "
                          f"limits.clearance_m = {clearance:g} m apart")
+
+
+def _point_distance(shape: Capsule | Box, point_m: np.ndarray) -> float:
+    """Signed distance (m, negative inside) of the point ``point_m`` (3,) from ``shape``, both in
+    the shape's body frame."""
+    if isinstance(shape, Capsule):
+        start, axis = np.array(shape.start_m), np.array(shape.end_m) - np.array(shape.start_m)
+        along = float(np.clip(np.dot(point_m - start, axis) / max(float(np.dot(axis, axis)), 1e-300), 0.0, 1.0))
+        return float(np.linalg.norm(point_m - start - along * axis)) - shape.radius_m
+    local = np.abs(np.array(shape.rotation).T @ (point_m - np.array(shape.centre_m))) - np.array(shape.half_m)
+    return float(np.linalg.norm(np.maximum(local, 0.0)) + min(float(local.max()), 0.0))
+
+
+def _end_effector_ball(robot: RobotModel, collision: CollisionModel, frame: str, postures: tuple[np.ndarray, ...]
+                       ) -> tuple[str, float] | None:
+    """The body that carries the end effector ``frame`` (the nearest with exact shapes at or above
+    its joint) and the radius (m) of the largest ball around the end effector its shapes hold, or
+    None where there is none or where the end effector moves on that body between ``postures``."""
+    model = robot.model
+    joint = model.frames[robot.frame_id(frame)].parentJoint
+    while joint > 0 and not any(b.joint == joint for b in collision.links):
+        joint = model.parents[joint]
+    body = next((b for b in collision.links if b.joint == joint and joint > 0), None)
+    if body is None or not body.exact:
+        return None
+    local = []
+    for q in postures:
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        local.append(data.oMf[robot.frame_id(body.name)].actInv(data.oMf[robot.frame_id(frame)].translation))
+    if np.ptp(np.array(local), axis=0).max() > 1e-9:
+        return None
+    ball = max(-_point_distance(shape, local[0]) for shape in body.shapes)
+    return (body.name, ball) if ball > 0.0 else None
+
+
+def _check_targets_off_base(scenario: Scenario, robot: RobotModel, collision: CollisionModel,
+                            targets: ResolvedTargets) -> None:
+    """Raise ScenarioError for a position target that puts the end effector's own body (the ball
+    around the end effector that it holds) closer to a body on the base (at its start pose, exact
+    shapes only) than ``limits.clearance_m``: every posture reaching it breaks that pair's limit."""
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, targets.start_q)
+    root = 1 if robot.floating else 0
+    paired = {frozenset((pair.first, pair.second)) for pairs in collision.families.values() for pair in pairs}
+    clearance, ctx = scenario.limits.clearance_m, _context_of(scenario)
+    for arm in robot_arms(robot):
+        goal = scenario.goal.get(arm.name)
+        carried = _end_effector_ball(robot, collision, arm.ee_frame, (targets.start_q, targets.goal_q))
+        if goal is None or goal.position_m is None or carried is None:
+            continue
+        body, ball = carried
+        for other in collision.links:
+            if other.joint > root or not other.exact or frozenset((body, other.name)) not in paired:
+                continue
+            local = data.oMf[robot.frame_id(other.name)].actInv(np.asarray(goal.position_m, dtype=float))
+            gap = min(_point_distance(shape, local) for shape in other.shapes) - ball
+            if gap < clearance:
+                where = "inside" if gap + ball < 0.0 else f"{gap:.4g} m from"
+                ctx.fail(f"goal.{arm.name}.position", list(goal.position_m),
+                         f"the end effector's body {body} (at least {ball:.3g} m around the end effector) "
+                         f"would be {where} {other.name} (at its start pose) there: allowed only targets that "
+                         f"keep it at least limits.clearance_m = {clearance:g} m from {other.name}")
