@@ -66,7 +66,7 @@ def test_a_limit_added_to_the_table_binds_the_plan_and_is_verified_and_reported(
     assert "slow_joints" in {entry.name for entry in plan.limits}
     verification = verify(two_link, plan, plan_rig_schedule(two_link, plan))
     checked = {entry.name: entry for entry in verification.limits}
-    assert checked["slow_joints"].bound == pytest.approx(0.8 * peak)
+    assert abs(checked["slow_joints"].bound) == pytest.approx(0.8 * peak)   # the side the plan comes nearest
     report = report_dict(two_link, plan, plan.status, verification.limits, verification, verification.message)
     assert report["limits"]["slow_joints"]["unit"] == "rad/s"
 

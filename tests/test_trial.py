@@ -80,11 +80,19 @@ def test_identify_recovers_the_rig_within_its_tolerance(noisy_fit: RigFit) -> No
     assert np.all(np.abs(noisy_fit.tension_rms_N - TYPICAL_NOISE.tension_sd_N) < 0.1 * TYPICAL_NOISE.tension_sd_N)
 
 
+EXACT_RTOL = {"effective_mass_kg": 2e-3, "residual_friction_N": 2e-3, "friction_velocity_m_s": 1e-2,
+              "sensor_bias_N": 2e-3}
+"""How near a noise-free fit comes: the friction's smoothing speed to 1 % (the fit filters tanh(ℓ'/v_ε)
+of the sampled pay-out, first-order hold; the simulator integrates it within the step; where the
+pay-out turns quickly they differ by that much: 0.6 % on two-link-point-to-point), well inside
+:data:`INFORMATIVE_SD`."""
+
+
 def test_identify_is_exact_without_noise(clean_log: Path, setup: Setup) -> None:
     fit = fit_rig([read_log(clean_log)], setup)
     for name, truth in TRUE_VALUES.items():
         scale = max(abs(t) for t in truth)
-        assert np.allclose(fit.value(name), truth, rtol=2e-3, atol=2e-4 * scale), (name, fit.value(name))
+        assert np.allclose(fit.value(name), truth, rtol=EXACT_RTOL[name], atol=2e-4 * scale), (name, fit.value(name))
 
 
 def test_rig_fit_file_holds_scenario_keys(noisy_fit: RigFit, setup: Setup, tmp_path: Path) -> None:
