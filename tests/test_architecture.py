@@ -8,6 +8,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("dynamics", "planner", "studies")
+SHORT = (*PACKAGES, "benchmarks", "tests")
+"""Folders whose every module keeps to :data:`MAX_LINES`."""
 MAX_LINES = 400
 
 
@@ -28,7 +30,7 @@ def _imports(path: Path, top_level_only: bool) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("package", PACKAGES)
+@pytest.mark.parametrize("package", SHORT)
 def test_no_module_is_over_400_lines(package: str) -> None:
     lines = {str(p.relative_to(ROOT)): len(p.read_text().splitlines()) for p in _modules(package)}
     long = {name: n for name, n in lines.items() if n > MAX_LINES}

@@ -1,16 +1,10 @@
-"""The 3-D replay (studies.view): the page's content, its errors, the still, and the page itself in headless
-Chromium, driven over the DevTools protocol (``--remote-debugging-pipe``): it draws the collision model's shapes
-where the robot is, moves them with the time, asks for nothing over the network, stays small and opens quickly.
-
-The browser tests skip, saying why, where no Chromium is installed (Debian: ``apt-get install chromium``).
-"""
+"""The 3-D replay (studies.view): the page's content, its errors and the still (the page in a browser:
+``tests/test_view_browser.py``; the run folders both read: ``tests/conftest.py``)."""
 
 from __future__ import annotations
 
 import json
 import shutil
-import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +12,7 @@ import matplotlib.image
 import numpy as np
 import pinocchio as pin
 import pytest
-from view_browser import DevTools, Page
+from view_pages import orange_pixels, page_data
 
 from dynamics.collision import CollisionScene
 from dynamics.geometry import FAMILIES, Box, Capsule
@@ -32,49 +26,9 @@ from studies.view.page import dequantise, limit_lines, quantise
 from studies.view.run import RunFolder, read_run
 from studies.view.scene import COLOURS, continuous_quaternions, sample_indices
 
-SIZE_LIMIT_BYTES = 5_000_000
-OPEN_LIMIT_S = 2.0
-ROBOT_PIXELS_MIN = 400
-"""Orange (link) pixels the robot must cover in a 1200 x 800 view."""
 PLACE_TOL_M = 1e-3
 """How near a drawn shape's place in W must be to the collision model's (the poses are quantised to 16 bits), m."""
 _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-
-
-# --- run folders -------------------------------------------------------------------------------------------
-
-
-def _plan(out: Path, scenario: str) -> Path:
-    code = spacebed(["plan", scenario, "--out", str(out), "--no-plots"])
-    assert code == 0, f"spacebed plan {scenario} exited {code}"
-    return out
-
-
-@pytest.fixture(scope="module")
-def two_link(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _plan(tmp_path_factory.mktemp("view") / "two-link", "two-link-point-to-point")
-
-
-@pytest.fixture(scope="module")
-def dual_arm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _plan(tmp_path_factory.mktemp("view") / "dual-arm", "dual-arm-reach")
-
-
-@pytest.fixture(scope="module")
-def two_link_page(two_link: Path) -> Path:
-    return write_view(two_link)
-
-
-@pytest.fixture(scope="module")
-def dual_arm_page(dual_arm: Path) -> Path:
-    return write_view(dual_arm)
-
-
-def _data(page: Path) -> dict[str, Any]:
-    """The player data embedded in ``page``."""
-    text = page.read_text().split('<script id="spacebed-data" type="application/json">', 1)[1]
-    data: dict[str, Any] = json.loads(text[:text.index("</script>")])
-    return data
 
 
 def _copy_run(run: Path, into: Path) -> Path:
@@ -97,11 +51,11 @@ def test_the_page_is_one_file_under_a_no_network_policy(two_link_page: Path) -> 
     assert {"three": "MIT"}.items() <= {entry["name"]: entry["license"] for entry in licences}.items()
 
 
-def test_the_wires_in_the_page_run_from_the_suspension_points_to_the_gimbals(two_link: Path,
+def test_the_wires_in_the_page_run_from_the_suspension_points_to_the_gimbals(two_link_run: Path,
                                                                             two_link_page: Path) -> None:
     """The FK of the view reproduces the plan's wire ends, to the quantisation step (the gimbals are the ground
     simulation's, within 1e-5 m of the plan's for this run)."""
-    data, plan = _data(two_link_page), np.load(two_link / "plan.npz")
+    data, plan = page_data(two_link_page), np.load(two_link_run / "plan.npz")
     ends = dequantise(data["wires"]["ends"])
     nw = len(data["wires"]["names"])
     step = data["wires"]["ends"]["scale"]
@@ -114,7 +68,7 @@ def test_the_wires_in_the_page_run_from_the_suspension_points_to_the_gimbals(two
 
 def test_the_page_holds_the_ground_robot_its_space_twin_and_the_rig(two_link_page: Path) -> None:
     """The 2-link arm: a capsule of its collision radius around each link, the rig its beams."""
-    data = _data(two_link_page)
+    data = page_data(two_link_page)
     assert [layer["name"] for layer in data["layers"]] == ["robot", "ghost", "rig"]
     robot, ghost, rig = data["layers"]
     radii = TwoLinkParams().collision_radii_m
@@ -164,11 +118,11 @@ def _model_solids(run: RunFolder, q: np.ndarray) -> list[tuple[str, object, np.n
     return _solids(frames, capsules, boxes)
 
 
-def test_the_page_draws_the_collision_model_and_its_distances(dual_arm: Path, dual_arm_page: Path) -> None:
+def test_the_page_draws_the_collision_model_and_its_distances(dual_arm_run: Path, dual_arm_page: Path) -> None:
     """One solid per collision-model shape (links, base box, beams, wires) with the model's radius or half extents
     (exactly) and in place at the first sample, the twin with the same; per collision family the model's pairs,
     coal's distances of the ground robot as drawn (to the quantisation step) and the report's worst and its time."""
-    run, data = read_run(dual_arm), _data(dual_arm_page)
+    run, data = read_run(dual_arm_run), page_data(dual_arm_page)
     model, (robot, ghost, rig) = run.setup.collision, data["layers"]
     drawn, expected = _drawn(robot, 0), _model_solids(run, _configuration(run))
     assert [(body, size) for body, size, _ in drawn] == [(body, size) for body, size, _ in expected]
@@ -194,26 +148,26 @@ def test_the_page_draws_the_collision_model_and_its_distances(dual_arm: Path, du
             limits[name]["where"]
 
 
-def test_a_user_urdf_s_collision_shapes_are_drawn_as_the_model_bounds_them(dual_arm: Path, tmp_path: Path) -> None:
+def test_a_user_urdf_s_collision_shapes_are_drawn_as_the_model_bounds_them(dual_arm_run: Path, tmp_path: Path) -> None:
     """A box on left/link1 in the user's URDF: the collision model bounds it by a capsule; the page draws that."""
     text = dual_arm_urdf()
     start = text.index("<collision>", text.index('<link name="left/link1">'))
     urdf = tmp_path / "robot.urdf"
     urdf.write_text(text[:start] + '<collision><geometry><box size="0.5 0.2 0.2"/></geometry></collision>'
                     + text[text.index("<visual>", start):])
-    run_dir = _copy_run(dual_arm, tmp_path)
+    run_dir = _copy_run(dual_arm_run, tmp_path)
     report = json.loads((run_dir / "report.json").read_text())
     (run_dir / "report.json").write_text(json.dumps(report | {"scenario": report["scenario"] | {"robot": str(urdf)}}))
     run, page = read_run(run_dir), write_view(run_dir)
-    drawn, expected = _drawn(_data(page)["layers"][0], 0), _model_solids(run, _configuration(run))
+    drawn, expected = _drawn(page_data(page)["layers"][0], 0), _model_solids(run, _configuration(run))
     assert [(body, size) for body, size, _ in drawn] == [(body, size) for body, size, _ in expected]
     assert [size for body, size, _ in drawn if body == "left/link1"] == [pytest.approx(np.hypot(0.1, 0.1))]
 
 
-def test_subsampling_keeps_first_and_last_sample(two_link: Path, tmp_path: Path) -> None:
-    page = write_view(two_link, tmp_path / "small.html", max_frames=50)
-    times = _data(page)["t"]
-    plan_t = np.load(two_link / "plan.npz")["t"]
+def test_subsampling_keeps_first_and_last_sample(two_link_run: Path, tmp_path: Path) -> None:
+    page = write_view(two_link_run, tmp_path / "small.html", max_frames=50)
+    times = page_data(page)["t"]
+    plan_t = np.load(two_link_run / "plan.npz")["t"]
     assert len(times) <= 50 and times[0] == pytest.approx(plan_t[0]) and times[-1] == pytest.approx(plan_t[-1])
     for count, most in ((1, 5), (10, 10), (11, 10), (401, 50), (4001, 2000)):
         kept = sample_indices(count, most)
@@ -247,18 +201,18 @@ def test_the_tightest_limit_comes_first() -> None:
     assert lines[1].t == 1.25 and lines[0].t is None
 
 
-def test_a_script_end_in_the_report_cannot_break_the_page(two_link: Path, tmp_path: Path) -> None:
-    run = _copy_run(two_link, tmp_path)
+def test_a_script_end_in_the_report_cannot_break_the_page(two_link_run: Path, tmp_path: Path) -> None:
+    run = _copy_run(two_link_run, tmp_path)
     report = json.loads((run / "report.json").read_text())
     report["message"] = "</script><script>window.hacked = 1</script><!--"
     (run / "report.json").write_text(json.dumps(report))
     page = write_view(run)
     text = page.read_text()
     assert text.count("</script>") == 4
-    assert _data(page)["message"] == report["message"]
+    assert page_data(page)["message"] == report["message"]
 
 
-def test_bad_run_folders_are_named(two_link: Path, dual_arm: Path, tmp_path: Path) -> None:
+def test_bad_run_folders_are_named(two_link_run: Path, dual_arm_run: Path, tmp_path: Path) -> None:
     with pytest.raises(InputError, match="not a folder"):
         write_view(tmp_path / "nowhere")
     (tmp_path / "empty").mkdir()
@@ -270,137 +224,36 @@ def test_bad_run_folders_are_named(two_link: Path, dual_arm: Path, tmp_path: Pat
     with pytest.raises(InputError, match=r"no plan\.npz or verification\.npz \(report status 'infeasible'\)"):
         write_view(infeasible)
     with pytest.raises(InputError, match=r"missing/view\.html: the page cannot be written there"):
-        write_view(two_link, tmp_path / "missing" / "view.html")
-    mixed = _copy_run(two_link, tmp_path)
-    shutil.copy(dual_arm / "report.json", mixed / "report.json")
+        write_view(two_link_run, tmp_path / "missing" / "view.html")
+    mixed = _copy_run(two_link_run, tmp_path)
+    shutil.copy(dual_arm_run / "report.json", mixed / "report.json")
     with pytest.raises(InputError, match=r"plan\.npz: 'q' has shape \(301, 2\); the scenario .* needs \(301, 19\)"):
         write_view(mixed)
 
 
-def test_the_command_writes_the_page_or_exits_2(two_link: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_the_command_writes_the_page_or_exits_2(two_link_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                                ) -> None:
     out = tmp_path / "replay.html"
-    assert view_command([str(two_link), "--out", str(out)]) == 0
+    assert view_command([str(two_link_run), "--out", str(out)]) == 0
     assert out.is_file() and capsys.readouterr().out.strip() == str(out)
     assert view_command([str(tmp_path / "nowhere")]) == 2
     assert "nowhere': not a folder" in capsys.readouterr().err
 
 
-def test_the_snapshot_shows_three_moments(dual_arm: Path, tmp_path: Path) -> None:
-    run = _copy_run(dual_arm, tmp_path)
+def test_the_snapshot_shows_three_moments(dual_arm_run: Path, tmp_path: Path) -> None:
+    run = _copy_run(dual_arm_run, tmp_path)
     path = snapshot(run)
     assert path == run / "figures" / "snapshot.png"
     image = matplotlib.image.imread(path)
-    orange = _orange(image)
+    orange = orange_pixels(image)
     columns = np.nonzero(orange.any(axis=0))[0]
     thirds = {int(c * 3 // image.shape[1]) for c in columns}
     assert orange.sum() > 300 and thirds == {0, 1, 2}, "links drawn in each of the three panels"
 
 
-def test_a_retime_output_folder_is_viewed(two_link: Path, tmp_path: Path) -> None:
+def test_a_retime_output_folder_is_viewed(two_link_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "retimed"
-    code = spacebed(["retime", str(two_link), "--out", str(out), "--no-plots"])
+    code = spacebed(["retime", str(two_link_run), "--out", str(out), "--no-plots"])
     assert code == 0, f"spacebed retime exited {code}"
-    data = _data(write_view(out))
+    data = page_data(write_view(out))
     assert data["t"][-1] == pytest.approx(float(np.load(out / "plan.npz")["t"][-1]))
-
-
-# --- the page in a browser --------------------------------------------------------------------------------
-
-
-def _orange(image: np.ndarray) -> np.ndarray:
-    """Pixels of the links' orange (any shade), (H, W) bool, from an RGB(A) image with values in [0, 1]."""
-    r, g, b = image[..., 0], image[..., 1], image[..., 2]
-    return (r - b > 0.3) & (g > 0.3 * r) & (g < 0.75 * r) & (b < g)
-
-
-@pytest.fixture(scope="module")
-def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DevTools]:
-    executable = shutil.which("chromium") or shutil.which("chromium-browser")
-    if executable is None:
-        pytest.skip("no Chromium on PATH: the browser checks need Debian's 'chromium' (apt-get install chromium)")
-    devtools = DevTools(executable, tmp_path_factory.mktemp("chromium-profile"))
-    try:
-        devtools.send("Browser.getVersion")
-    except (OSError, RuntimeError, TimeoutError) as error:
-        devtools.close()
-        pytest.skip(f"Chromium ({executable}) does not answer on the DevTools pipe: {error}")
-    yield devtools
-    devtools.close()
-
-
-def _robot_pixels(page: Page, image: np.ndarray) -> tuple[int, int]:
-    """Orange pixels inside the robot's box on the page, and in the whole 3-D view (the text panel, whose
-    tension legend runs through orange, left out)."""
-    left, top, right, bottom = (max(int(round(v)), 0) for v in page.evaluate("spacebedView.screenBox('robot')"))
-    panel = page.evaluate("(r => [r.left, r.top, r.right, r.bottom])"
-                          "(document.getElementById('panel').getBoundingClientRect())")
-    orange = _orange(image)
-    p_left, p_top, p_right, p_bottom = (int(round(v)) for v in panel)
-    orange[p_top:p_bottom + 1, p_left:p_right + 1] = False
-    return int(orange[top:bottom, left:right].sum()), int(orange.sum())
-
-
-def test_the_page_draws_the_robot_and_moves_it_with_the_time(browser: DevTools, dual_arm_page: Path) -> None:
-    with Page(browser, dual_arm_page.as_uri() + "#t=0.0") as page:
-        assert page.evaluate("spacebedView.error") is None
-        assert page.evaluate("spacebedView.time()") == 0.0
-        start = page.screenshot()
-        inside, everywhere = _robot_pixels(page, start)
-        assert inside >= ROBOT_PIXELS_MIN and inside >= 0.95 * everywhere, (inside, everywhere)
-        left, top, right, bottom = (max(int(round(v)), 0) for v in page.evaluate("spacebedView.screenBox('ghost')"))
-        twin = start[top:bottom, left:right]
-        assert right < page.evaluate("spacebedView.screenBox('robot')")[0], "the space twin stands beside the robot"
-        assert np.sum(twin[..., 2] - twin[..., 0] > 0.15) >= 300, "the translucent blue space twin is drawn"
-        end_s = float(page.evaluate("spacebedView.duration"))
-        page.evaluate(f"location.hash = 't={end_s}'")
-        page.evaluate("new Promise(done => setTimeout(done, 50))")
-        assert page.evaluate("spacebedView.time()") == pytest.approx(end_s)
-        end = page.screenshot()
-        assert _robot_pixels(page, end)[0] >= ROBOT_PIXELS_MIN
-        changed = np.abs(end[..., :3] - start[..., :3]).max(axis=2) > 0.15
-        assert changed.sum() > 500, "the robot moved between the first and the last sample"
-        worst = [family["worst"]["t"] for family in _data(dual_arm_page)["collisions"]]
-        jumps = page.evaluate("[...document.querySelectorAll('#clearance button')].map(b => (b.click(), "
-                              "spacebedView.time()))")
-        assert jumps == pytest.approx(worst), "each collision family's go button jumps to its worst time"
-        assert page.requests() == [] and page.problems() == []
-
-
-def test_play_advances_the_clock_and_pause_holds_it(browser: DevTools, two_link_page: Path) -> None:
-    with Page(browser, two_link_page.as_uri() + "#t=0.5&speed=0.5&play") as page:
-        before = page.evaluate("spacebedView.time()")
-        page.evaluate("new Promise(done => setTimeout(done, 300))")
-        assert page.evaluate("spacebedView.time()") > before + 0.05 and page.evaluate("spacebedView.playing()")
-        page.evaluate("spacebedView.pause()")
-        held = page.evaluate("spacebedView.time()")
-        page.evaluate("new Promise(done => setTimeout(done, 100))")
-        assert page.evaluate("spacebedView.time()") == held
-
-
-def test_the_network_check_sees_a_request(browser: DevTools, two_link_page: Path, tmp_path: Path) -> None:
-    """The checks above can fail: a page that loads an image from the network is caught (and blocked)."""
-    canary = tmp_path / "canary.html"
-    canary.write_text(two_link_page.read_text().replace(
-        '<div id="view-pane"></div>', '<div id="view-pane"></div><img src="http://127.0.0.1:9/canary.png">', 1))
-    with Page(browser, canary.as_uri()) as page:
-        assert page.requests() == ["http://127.0.0.1:9/canary.png"]
-        assert any("Content Security Policy" in problem for problem in page.problems())
-
-
-def test_the_dual_arm_view_is_small_and_opens_quickly(browser: DevTools, dual_arm: Path) -> None:
-    started = time.perf_counter()
-    path = write_view(dual_arm)
-    written_s = time.perf_counter() - started
-    size = path.stat().st_size
-    with Page(browser, path.as_uri() + "#t=2.0") as first:
-        first_s, first_ms = first.open_s, first.page_open_ms
-    with Page(browser, path.as_uri() + "#t=2.0") as page:
-        print(f"dual-arm-reach view: {size / 1e6:.2f} MB, written in {written_s:.2f} s; ready {first_s:.2f}, "
-              f"{page.open_s:.2f} s after navigation (page clock {first_ms:.0f}, {page.page_open_ms:.0f} ms)")
-        assert size < SIZE_LIMIT_BYTES
-        quicker_s = min(first_ms, page.page_open_ms) / 1000.0
-        assert 0.0 < quicker_s < OPEN_LIMIT_S, "navigation to first frame, the quicker of two (one may meet a busy CPU)"
-        inside, everywhere = _robot_pixels(page, page.screenshot())
-        assert inside >= ROBOT_PIXELS_MIN and inside >= 0.95 * everywhere, (inside, everywhere)
-        assert page.requests() == [] and page.problems() == []

@@ -84,7 +84,8 @@ class Limits:
 @dataclass(frozen=True)
 class RigUncertainty:
     """How far the real rig may be from its model (``[rig.uncertainty]``): the verification
-    replays the rig's motor schedule on the rig with each parameter at each end of its range.
+    replays the rig's motor schedule on the rig at every vertex of these ranges (every parameter
+    with a range at one of its ends, all together: :func:`planner.uncertainty.rig_corners`).
 
     - friction_rel: relative range of the pulleys' residual friction (0.2: ±20 %).
     - pulley_inertia_rel: relative range of the pulleys' effective mass.
