@@ -22,18 +22,30 @@ from planner.verify import mid_steps
 FLEXIBLE_ROBOT = "two-link"
 """The robot whose links the flexible model covers (the paper's Fig. 8 arm)."""
 
+RIGIDITY_RANGE_NM2 = (1.0, 1.0e8)
+"""Bending rigidities the check takes, N·m²: below, the links' static sag on the rig passes 0.2 m
+(0.19/EI m), beyond the small deflections of the assumed modes; above, the replay's RK4 substeps
+(as √EI) take minutes for joint differences under 1e-7 rad (4.0/EI rad)."""
+
+
+def check_flexible(setup: Setup, bending_rigidity_Nm2: float) -> None:
+    """InputError unless ``setup``'s robot is the two-link arm and ``bending_rigidity_Nm2`` (N·m²)
+    lies in :data:`RIGIDITY_RANGE_NM2`."""
+    if setup.scenario.robot != FLEXIBLE_ROBOT:
+        raise InputError(f"--flexible: flexible links are modelled for the paper's {FLEXIBLE_ROBOT} arm only; "
+                         f"this run's robot is {setup.scenario.robot!r}")
+    low, high = RIGIDITY_RANGE_NM2
+    if not (math.isfinite(bending_rigidity_Nm2) and low <= bending_rigidity_Nm2 <= high):
+        raise InputError(f"--flexible {bending_rigidity_Nm2!r}: the links' bending rigidity in N·m², allowed a "
+                         f"number in [{low:g}, {high:g}]")
+
 
 def flexible_fidelity(setup: Setup, plan: Plan, bending_rigidity_Nm2: float, n_modes: int = 2) -> dict[str, float]:
     """Space-vs-ground figures of ``plan`` with links of bending rigidity ``bending_rigidity_Nm2`` (N·m²),
     ``n_modes`` bending modes each: largest joint-angle difference (rad), tip-deflection difference (m),
     the links' largest static sag on the rig (m).  Raises InputError for another robot or a rigidity
-    that is not a positive finite number."""
-    if setup.scenario.robot != FLEXIBLE_ROBOT:
-        raise InputError(f"--flexible: flexible links are modelled for the paper's {FLEXIBLE_ROBOT} arm only; "
-                         f"this run's robot is {setup.scenario.robot!r}")
-    if not (math.isfinite(bending_rigidity_Nm2) and bending_rigidity_Nm2 > 0.0):
-        raise InputError(f"--flexible {bending_rigidity_Nm2!r}: the links' bending rigidity in N·m², allowed a "
-                         f"finite number > 0")
+    outside :data:`RIGIDITY_RANGE_NM2` (:func:`check_flexible`)."""
+    check_flexible(setup, bending_rigidity_Nm2)
     planned = sample_plan(plan, setup.robot, fine_times(plan))
     middle = mid_steps(plan, setup, planned)
     beams = uniform_beams(TwoLinkParams(), bending_rigidity_Nm2, n_modes)

@@ -135,7 +135,8 @@ def trial_errors(run_dir: Path, overrides: dict[str, float], work: Path, name: s
     errors, identified, refined = {}, [], []
     current = run_dir
     for trial in range(TRIALS):
-        log_path = run_trial(current, work / f"{name}-{trial}.csv", overrides, TYPICAL_NOISE, seed=trial, force=True)
+        log_path = run_trial(current, work / f"{name}-{trial}.csv", overrides, TYPICAL_NOISE, seed=trial,
+                             force=True).path
         log = read_log(log_path)
         errors[str(trial)] = float(np.abs(log.q - q_space[:log.rows]).max())
         if trial == TRIALS - 1:

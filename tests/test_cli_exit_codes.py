@@ -43,7 +43,8 @@ def test_an_internal_fault_is_exit_3_with_one_line_and_a_saved_traceback(tmp_pat
 
 
 def test_the_traceback_goes_to_the_temp_folder_when_the_cache_cannot_hold_it(tmp_path, capsys, monkeypatch):
-    (tmp_path / "cache").write_text("a file, not a folder")
+    (tmp_path / "cache").mkdir()
+    (tmp_path / "cache" / "crash").write_text("a file, not a folder")
     monkeypatch.setenv("SPACEBED_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()

@@ -311,4 +311,4 @@ def test_verify_flexible_reports_the_flexible_rig_and_refuses_other_robots(tmp_p
     assert main(["verify", str(run), "--flexible", "30"]) == 1
     assert "ground_fidelity missed" in capsys.readouterr().out
     assert main(["verify", str(run), "--flexible", "-1"]) == 2
-    assert "allowed a finite number > 0" in capsys.readouterr().err
+    assert "allowed a number in [1, 1e+08]" in capsys.readouterr().err

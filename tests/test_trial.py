@@ -60,13 +60,13 @@ def setup(run_dir: Path) -> Setup:
 
 @pytest.fixture(scope="module")
 def noisy_fit(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> RigFit:
-    log = run_trial(run_dir, tmp_path_factory.mktemp("logs") / "truth.csv", TRUTH, TYPICAL_NOISE, seed=3)
+    log = run_trial(run_dir, tmp_path_factory.mktemp("logs") / "truth.csv", TRUTH, TYPICAL_NOISE, seed=3).path
     return identify([log], run_dir)
 
 
 @pytest.fixture(scope="module")
 def clean_log(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return run_trial(run_dir, tmp_path_factory.mktemp("logs") / "clean.csv", TRUTH, SensorNoise(), seed=0)
+    return run_trial(run_dir, tmp_path_factory.mktemp("logs") / "clean.csv", TRUTH, SensorNoise(), seed=0).path
 
 
 def test_identify_recovers_the_rig_within_its_tolerance(noisy_fit: RigFit) -> None:
@@ -218,19 +218,19 @@ def test_rig_overrides_change_one_wire(setup: Setup) -> None:
     with pytest.raises(InputError, match="--rig 'a=x': the value 'x' is not a number"):
         parse_assignments("--rig", ["a=x"])
     assert SensorNoise.parse(["typical", "tension_sd_N=0.1"]).joint_step_rad == TYPICAL_NOISE.joint_step_rad
-    with pytest.raises(InputError, match="--noise tension_sd_N=-1.0: allowed a finite number >= 0"):
+    with pytest.raises(InputError, match="--noise tension_sd_N=-1.0: allowed a number in \\[0, 150\\] N"):
         SensorNoise.parse(["tension_sd_N=-1"])
 
 
 def test_refine_converges_trial_to_trial(run_dir: Path, tmp_path: Path) -> None:
     truth = {"pulley_friction_N": 2.0}
-    log0 = read_log(run_trial(run_dir, tmp_path / "0.csv", truth, TYPICAL_NOISE, seed=10))
+    log0 = read_log(run_trial(run_dir, tmp_path / "0.csv", truth, TYPICAL_NOISE, seed=10).path)
     q_space = np.load(run_dir / "verification.npz")["q_space"]
     error0 = float(np.abs(log0.q - q_space).max())
     fit = identify([Path(log0.source)], run_dir)
     assert fit.differing() == () and "per_wire" not in tomllib.loads(fit.toml("RUN"))["rig"]
     assert refine(run_dir, Path(log0.source), tmp_path / "run1") == 0
-    log1 = read_log(run_trial(tmp_path / "run1", tmp_path / "1.csv", truth, TYPICAL_NOISE, seed=11))
+    log1 = read_log(run_trial(tmp_path / "run1", tmp_path / "1.csv", truth, TYPICAL_NOISE, seed=11).path)
     error1 = float(np.abs(log1.q - q_space).max())
     assert error0 > 0.05 and error1 < min(error0 / 20.0, 6e-3), (error0, error1)
     assert refine(tmp_path / "run1", Path(log1.source), tmp_path / "run2") == 0
@@ -258,9 +258,9 @@ def test_refine_gives_each_wire_its_own_values(run_dir: Path, tmp_path: Path) ->
     second trial, and report.json says which wire got which value, as scenario keys that read back."""
     q_space = np.load(run_dir / "verification.npz")["q_space"]
     limit = load_run(run_dir).setup.scenario.limits.fidelity_rad
-    log0 = run_trial(run_dir, tmp_path / "0.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=20)
+    log0 = run_trial(run_dir, tmp_path / "0.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=20).path
     assert refine(run_dir, log0, tmp_path / "run1") == 0
-    log1 = run_trial(tmp_path / "run1", tmp_path / "1.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=21)
+    log1 = run_trial(tmp_path / "run1", tmp_path / "1.csv", PER_WIRE_TRUTH, TYPICAL_NOISE, seed=21).path
     errors = [float(np.abs(read_log(log).q - q_space).max()) for log in (log0, log1)]
     assert errors[0] > 0.05 and errors[1] < limit, errors
     report = json.loads((tmp_path / "run1" / "report.json").read_text())

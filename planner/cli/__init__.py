@@ -48,8 +48,16 @@ __all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERNAL",
 DESCRIPTION = "Plan dual-arm space-robot motions for the wire-suspension test bed, and verify them by simulation."
 
 
+class _Parser(argparse.ArgumentParser):
+    """The grammar's parser: a usage error is one line on stderr naming the command, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        _say(f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spacebed", description=DESCRIPTION)
+    parser = _Parser(prog="spacebed", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
 
     def command(name: str, help_text: str, handler: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
@@ -122,9 +130,51 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+CACHE_ENV = "SPACEBED_CACHE"
+"""Environment variable: the folder of the compiled kernels (and of the crash tracebacks)."""
+
+
 def _crash_folder() -> Path:
-    configured = os.environ.get("SPACEBED_CACHE")
+    configured = os.environ.get(CACHE_ENV)
     return (Path(configured) if configured else Path.home() / ".cache" / "spacebed") / "crash"
+
+
+def _cache_problem(given: str) -> str | None:
+    """Why ``given`` cannot be the kernel cache folder, or None: an existing folder (read-only
+    is allowed: its kernels are read), or a path that a folder can be created at."""
+    from planner.errors import CONTROL_CHARACTERS
+    from planner.output import SPECIAL_ROOTS
+    if CONTROL_CHARACTERS.search(given):
+        return "a path with a control character"
+    real = Path(os.path.realpath(given))
+    for root in SPECIAL_ROOTS:
+        if real == root or root in real.parents:
+            return f"under {root}, a kernel interface"
+    anchor = real
+    while not os.path.lexists(anchor):
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        return f"{anchor} is not a folder"
+    longest = max((len(os.fsencode(part)) for part in real.relative_to(anchor).parts), default=0)
+    if longest > os.pathconf(anchor, "PC_NAME_MAX"):
+        return f"a name of {longest} bytes, longer than the file system allows"
+    if len(os.fsencode(real)) + os.pathconf(anchor, "PC_NAME_MAX") >= os.pathconf(anchor, "PC_PATH_MAX"):
+        return f"a path of {len(os.fsencode(real))} bytes leaves no room for the kernels' names"
+    if anchor != real and not os.access(anchor, os.W_OK | os.X_OK):
+        return f"missing, and {anchor} is not writable to create it"
+    return None
+
+
+def check_cache_env() -> None:
+    """InputError unless ``$SPACEBED_CACHE`` is unset, empty or a usable folder (:func:`_cache_problem`)."""
+    given = os.environ.get(CACHE_ENV, "")
+    try:
+        problem = _cache_problem(given) if given else None
+    except (OSError, ValueError) as error:
+        problem = f"cannot be used ({error})"
+    if problem is not None:
+        raise InputError(f"environment variable {CACHE_ENV} = {given[:80]!r}: {problem}; allowed a folder for the "
+                         f"compiled kernels (created if missing), or unset")
 
 
 def _save_traceback(error: BaseException, argv: Sequence[str]) -> str:
@@ -210,6 +260,7 @@ def _handle(args: argparse.Namespace) -> int:
     """Run the command with stdout guarded, flushed before the exit code is returned."""
     from planner.lanes import process_count  # here: every command's start-up need not import it
     process_count()   # SPACEBED_PROCESSES checked before any work
+    check_cache_env()
     stdout = sys.stdout
     if stdout is None:
         return int(args.handler(args))

@@ -211,6 +211,9 @@ def verify_command(args: argparse.Namespace) -> int:
     setup = _setup(scenario_from_resolved(report["scenario"], str(run_dir / "report.json")), make_setup)
     check_plan_fits(run_dir, plan, setup.robot)
     faults = [parse_fault(text, setup, plan.duration_s) for text in args.fault]
+    if args.flexible is not None:
+        from planner.flexible_check import check_flexible
+        check_flexible(setup, args.flexible)   # before any work: a bad EI leaves report.json as it was
     try:
         schedule = plan_rig_schedule(setup, plan)
     except SuspensionReachError as error:
@@ -257,9 +260,12 @@ def sweep_command(args: argparse.Namespace) -> int:
 def trial_command(args: argparse.Namespace) -> int:
     from planner.trial.rig_truth import parse_assignments
     from planner.trial.simulated import SensorNoise, run_trial
-    path = run_trial(_given_path("RUN_DIR", args.run_dir), _given_path("--out", args.out),
-                     parse_assignments("--rig", args.rig), SensorNoise.parse(args.noise), args.seed, args.force)
-    print(f"wrote {path}")
+    trial = run_trial(_given_path("RUN_DIR", args.run_dir), _given_path("--out", args.out),
+                      parse_assignments("--rig", args.rig), SensorNoise.parse(args.noise), args.seed, args.force)
+    if trial.stopped is not None:
+        print(f"wrote {trial.path}: the simulated rig did not finish the trial: {trial.stopped}")
+        return EXIT_FAILED
+    print(f"wrote {trial.path}")
     return EXIT_OK
 
 

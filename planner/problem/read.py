@@ -1,8 +1,8 @@
 """Reading scenarios: built-in names or TOML files, ``--set`` overrides, and the resolved
 scenario a run folder's ``report.json`` keeps.
 
-Any way a file fails to parse (malformed TOML, bytes that are not UTF-8, arrays
-nested deeper than the parser recurses, integers too long to convert) is a
+Any way a file fails to parse (malformed TOML, bytes that are not UTF-8, arrays or tables
+nested deeper than :data:`MAX_NESTING`, integers too long to convert) is a
 :class:`~planner.errors.ScenarioError` with the key ``"<toml>"`` naming the file.
 """
 
@@ -29,14 +29,30 @@ BARE_KEY = re.compile(r"[A-Za-z0-9_/-]+")
 """One part of an override's dotted KEY (a TOML bare key, or a wire's name with its ``/``:
 ``rig.per_wire.left/gimbal_J3.sensor_bias_N``)."""
 
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays a TOML document may have (a scenario needs 4; deeper ones
+would exhaust the recursion of what copies and checks them)."""
+
 RESOLVED_ONLY_KEYS = ("name", "source", "overrides")
 """Keys of :meth:`Scenario.to_dict` that are not part of the TOML schema."""
 
 
+def nesting(value: object) -> int:
+    """How deep tables (dicts) and arrays (lists) nest in ``value``: 0 for a scalar (iterative)."""
+    deepest, pending = 0, [(value, 0)]
+    while pending:
+        item, depth = pending.pop()
+        if isinstance(item, dict | list):
+            deepest = max(deepest, depth + 1)
+            pending += [(child, depth + 1) for child in (item.values() if isinstance(item, dict) else item)]
+    return deepest
+
+
 def parse_toml(text: str, file: str) -> dict[str, Any]:
-    """The TOML document ``text`` of ``file``; ScenarioError ``"<toml>"`` if it does not parse."""
+    """The TOML document ``text`` of ``file``; ScenarioError ``"<toml>"`` if it does not parse or
+    nests deeper than :data:`MAX_NESTING`."""
     try:
-        return tomllib.loads(text)
+        document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         match = re.search(r"at line (\d+)", str(error))
         lines = text.splitlines()
@@ -47,6 +63,10 @@ def parse_toml(text: str, file: str) -> dict[str, Any]:
                             "parser") from error
     except ValueError as error:
         raise ScenarioError(file, "<toml>", None, f"malformed TOML: {error}") from error
+    if nesting(document) > MAX_NESTING:
+        raise ScenarioError(file, "<toml>", None, f"tables or arrays nested {nesting(document)} deep: allowed "
+                            f"at most {MAX_NESTING}")
+    return document
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -155,7 +175,12 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> tuple[dict
         parts = override_key(text)
         parent = _parent(merged, parts)
         _drop_exclusive(merged, parts)
-        parent[parts[-1]] = _override_value(text.partition("=")[2])
+        value = _override_value(text.partition("=")[2])
+        if nesting(value) > MAX_NESTING - len(parts):
+            raise ScenarioError(OVERRIDE_FILE, ".".join(parts), text.partition("=")[2][:80],
+                                f"arrays or tables nested {nesting(value)} deep: allowed at most "
+                                f"{MAX_NESTING - len(parts)} here")
+        parent[parts[-1]] = value
     return merged, override_keys(overrides)
 
 

@@ -11,7 +11,12 @@ suspension must hang above it).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -65,14 +70,38 @@ def read_robot(ctx: Context, value: object) -> tuple[str, Path | None]:
     return text, path
 
 
+@contextlib.contextmanager
+def _native_errors() -> Iterator[list[str]]:
+    """Hold what native code writes to file descriptor 2 while the body runs (urdfdom prints its
+    parse errors there); the list gets its ``Error:`` lines, without the prefix, afterwards."""
+    errors: list[str] = []
+    with tempfile.TemporaryFile() as sink:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield errors
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            errors += [line.removeprefix("Error:").strip() for line in sink.read().decode(errors="replace")
+                       .splitlines() if line.startswith("Error:")]
+
+
 def robot_model(ctx: Context, robot: str, urdf: Path | None, floating: bool) -> RobotModel:
     """The model of ``robot``, checked (:func:`check_model`)."""
     if urdf is not None:
         _check_limit_tags(ctx, robot, urdf)
-    try:
-        model = build_robot(robot, urdf, floating)
-    except (OSError, ValueError, KeyError) as error:
-        ctx.fail("robot", robot, f"the URDF cannot be used: {error}")
+    with _native_errors() as parser_errors:
+        try:
+            model: RobotModel | None = build_robot(robot, urdf, floating)
+        except (OSError, ValueError, KeyError) as error:
+            model, failure = None, str(error)
+    if model is None:
+        said = f" (the parser: {'; '.join(parser_errors)})" if parser_errors else ""
+        ctx.fail("robot", robot, f"the URDF cannot be used: {failure}{said}")
     check_model(ctx, robot, urdf, model)
     return model
 

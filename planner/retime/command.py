@@ -50,7 +50,12 @@ def load_source(source: Path) -> tuple[Setup, JointPath, dict[str, object]]:
     arm_q = setup.robot.arm_q_indices
     points = [setup.targets.start_q[arm_q]] + [q[arm_q] for q in setup.targets.waypoints_q]
     points.append(setup.targets.goal_q[arm_q])
-    return setup, JointPath.through(np.array(points)), {"kind": "waypoints", "path": str(source)}
+    try:
+        path = JointPath.through(np.array(points))
+    except InputError as error:
+        raise InputError(f"{source}: [start] and waypoints (or [goal]): {error}; allowed a path on which some "
+                         f"joint moves") from error
+    return setup, path, {"kind": "waypoints", "path": str(source)}
 
 
 def _infeasible_report(setup: Setup, error: RetimeError, described: dict[str, object]) -> dict[str, object]:

@@ -39,6 +39,10 @@ from planner.sweep.sandbox import Outcome
 SLOTS_EVERY_S = 5.0
 """How long the cluster's thread count is taken as known before it is asked again, s."""
 
+WORKERS_PER_CORE = 4
+"""Most local worker processes per CPU core (each a Dask worker and its sandbox; the solvers are
+single-threaded, so more than one per core only share it)."""
+
 CONNECT_TIMEOUT_S = 20
 """How long to wait for the scheduler at an address, s."""
 
@@ -168,12 +172,15 @@ Backend = DaskCluster | Synchronous
 
 
 def check_arguments(workers: int | None, scheduler: str | None) -> None:
-    """InputError for ``--workers`` and ``--scheduler`` together, negative workers or an empty address."""
+    """InputError for ``--workers`` and ``--scheduler`` together, workers outside 0 to
+    :data:`WORKERS_PER_CORE` per core, or an empty address."""
     if scheduler is not None and workers is not None:
         raise InputError(f"--workers {workers} with --scheduler {scheduler}: the cluster's own workers run the "
                          "tasks; give one of them")
-    if workers is not None and workers < 0:
-        raise InputError(f"--workers {workers}: allowed 0 (this process, Dask's synchronous scheduler) or more")
+    most = WORKERS_PER_CORE * (dask.system.CPU_COUNT or 1)
+    if workers is not None and not 0 <= workers <= most:
+        raise InputError(f"--workers {workers}: allowed 0 (this process, Dask's synchronous scheduler) to {most} "
+                         f"({WORKERS_PER_CORE} local worker processes per CPU core)")
     if scheduler is not None and not scheduler.strip():
         raise InputError("--scheduler '': an empty address; give the scheduler's, e.g. tcp://10.0.0.5:8786")
 

@@ -130,6 +130,8 @@ def _fail(where: str, line: int, cell: str, value: str, allowed: str) -> InputEr
 
 def _numbers(where: str, lines: list[str], first_line: int, columns: tuple[Column, ...]) -> np.ndarray:
     """The data rows as numbers (K, columns); InputError naming the first bad line and cell."""
+    if not lines:
+        raise InputError(f"{where}: no data rows after the header; at least 2 rows, 1 ms apart, expected")
     try:
         values = np.loadtxt(io.StringIO("\n".join(lines)), delimiter=",", comments=None, ndmin=2, dtype=float)
     except ValueError:

@@ -201,6 +201,10 @@ def refine(run_dir: Path, log: Path, out_dir: Path, force: bool = False,
     started = time.perf_counter()
     run = load_run(Path(run_dir))
     trial = fitted_to(read_log(Path(log)), run.setup)
+    if trial.rows > run.t.size:
+        raise InputError(f"{trial.source}: {trial.rows} rows ({trial.duration_s:g} s): a trial of the run "
+                         f"{run.run_dir} has at most its {run.t.size} (1 ms over {run.duration_s:g} s); a log of "
+                         f"another run?")
     fit = fit_rig([trial], run.setup)
     report_path = str(run.run_dir / "report.json")
     history, earlier, differed = earlier_trials(run.report, report_path, fit.wire_names)

@@ -19,7 +19,14 @@ import numpy as np
 from dynamics.params import RigParams, TensionLoopParams
 from dynamics.simulate import RigValues, TensionLoops
 from planner.errors import InputError, printable
+from planner.problem import TENSION_LOOP_RANGES
 from planner.setup import Setup
+
+MAX_LOOP_FREQUENCY_HZ = 100.0
+"""Highest tension-servo natural frequency a trial may take, Hz: 13 times the paper's 7.8 Hz, ω·dt = 0.63
+at the 1 ms step (the RK4 of a lightly damped loop stays accurate)."""
+MAX_DAMPING_RATIO = 10.0
+"""Highest tension-servo damping ratio a trial may take (-): far past critical (1)."""
 
 
 @dataclass(frozen=True)
@@ -46,18 +53,28 @@ class Key:
         return " and ".join(p for p in (low, high) if p) or "any finite number"
 
 
+def _as_scenario(name: str) -> tuple[float, bool, float]:
+    """(low, low_open, high) of the scenario's range of ``[rig].name``: a trial's rig is one a
+    scenario could declare."""
+    allowed = TENSION_LOOP_RANGES[name]
+    return allowed.low, allowed.low_open, allowed.high
+
+
 KEYS: dict[str, Key] = {
     "pulley_friction_N": Key("Coulomb friction of the pulleys reflected to the wire, N, before compensation",
-                             False, 0.0),
-    "friction_compensation": Key("fraction of the pulley friction the servo cancels, 0..1", False, 0.0, high=1.0),
-    "residual_friction_N": Key("pulley friction left after compensation, N", True, 0.0),
-    "friction_velocity_m_s": Key("pay-out speed of the friction's tanh smoothing, m/s", True, 0.0, True),
-    "effective_mass_kg": Key("pulley inertia reflected to the wire, kg", True, 0.0),
-    "sensor_bias_N": Key("tension sensor bias (measured minus true), N", True),
-    "natural_frequency_hz": Key("tension servo's closed-loop natural frequency, Hz", True, 0.0, True),
-    "damping_ratio": Key("tension servo's closed-loop damping ratio, -", True, 0.0, True),
+                             False, *_as_scenario("pulley_friction_N")),
+    "friction_compensation": Key("fraction of the pulley friction the servo cancels, 0..1", False,
+                                 *_as_scenario("friction_compensation")),
+    "residual_friction_N": Key("pulley friction left after compensation, N", True, *_as_scenario("pulley_friction_N")),
+    "friction_velocity_m_s": Key("pay-out speed of the friction's tanh smoothing, m/s", True,
+                                 *_as_scenario("friction_velocity_m_s")),
+    "effective_mass_kg": Key("pulley inertia reflected to the wire, kg", True, *_as_scenario("effective_mass_kg")),
+    "sensor_bias_N": Key("tension sensor bias (measured minus true), N", True, *_as_scenario("sensor_bias_N")),
+    "natural_frequency_hz": Key("tension servo's closed-loop natural frequency, Hz", True, 0.0, True,
+                                MAX_LOOP_FREQUENCY_HZ),
+    "damping_ratio": Key("tension servo's closed-loop damping ratio, -", True, 0.0, True, MAX_DAMPING_RATIO),
 }
-"""The rig values a trial may change."""
+"""The rig values a trial may change, in the ranges a scenario's ``[rig]`` allows."""
 
 _KEY = re.compile(r"^(?P<key>[A-Za-z_]+)(?:\[(?P<wire>[^\[\]]+)\])?$")
 

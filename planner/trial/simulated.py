@@ -24,6 +24,11 @@ from planner.trial.log import TrialLog, suspension_joints, write_log
 from planner.trial.rig_truth import parse_assignments, rig_with
 from planner.trial.run_source import load_run
 
+NOISE_LARGEST = {"tension_sd_N": (150.0, "N"), "joint_step_rad": (math.pi, "rad"), "length_step_m": (1.0, "m"),
+                 "suspension_step": (1.0, "rad or m")}
+"""The largest sensor noise a trial takes per field, and its unit: a tension noise the size of the
+sensors' 15 kgf range, encoder steps of half a turn or a metre (larger ones read nothing)."""
+
 
 @dataclass(frozen=True)
 class SensorNoise:
@@ -43,8 +48,9 @@ class SensorNoise:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise InputError(f"--noise {f.name}={value!r}: allowed a finite number >= 0")
+            largest, unit = NOISE_LARGEST[f.name]
+            if not (math.isfinite(value) and 0.0 <= value <= largest):
+                raise InputError(f"--noise {f.name}={value!r}: allowed a number in [0, {largest:g}] {unit}")
 
     @classmethod
     def parse(cls, items: Sequence[str]) -> SensorNoise:
@@ -92,13 +98,22 @@ def measured_log(ground: GroundResult, setup: Setup, values: RigValues, noise: S
                     base_velocity=ground.v[:, :6].copy() if robot.floating else None)
 
 
+@dataclass(frozen=True)
+class SimulatedTrial:
+    """A trial written: its log's ``path``, and ``stopped``: why the rig could not finish it (the log
+    ends there), None where it ran to the end."""
+
+    path: Path
+    stopped: str | None
+
+
 def run_trial(run_dir: Path, out_csv: Path, rig_overrides: Mapping[str, float], noise: SensorNoise = SensorNoise(),
-              seed: int = 0, force: bool = False) -> Path:
+              seed: int = 0, force: bool = False) -> SimulatedTrial:
     """Replay the run's motor schedule on the rig model changed by ``rig_overrides``, with sensor
     ``noise`` drawn from ``seed``, and write the trial log to ``out_csv`` atomically (a file is
-    replaced only with ``force``).  Returns the path written.  A trial the rig cannot finish (the
-    suspension arms cannot follow, a non-finite state) is logged up to where it stopped, its
-    reason in the metadata."""
+    replaced only with ``force``).  A trial the rig cannot finish (the suspension arms cannot
+    follow, a non-finite state) is logged up to where it stopped, its reason in the metadata and
+    in the result."""
     check_out_file(out_csv, force)
     if seed < 0:
         raise InputError(f"--seed {seed}: allowed a whole number >= 0")
@@ -113,4 +128,4 @@ def run_trial(run_dir: Path, out_csv: Path, rig_overrides: Mapping[str, float], 
                 ("simulated rig", overrides), ("sensor noise", noise.describe()), ("seed", str(seed)),
                 ("simulation", ground.message)]
     log = measured_log(ground, setup, values, noise, np.random.default_rng(seed), metadata)
-    return write_log(Path(out_csv), log, force)
+    return SimulatedTrial(write_log(Path(out_csv), log, force), None if ground.ok else ground.message)
