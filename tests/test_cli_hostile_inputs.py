@@ -152,3 +152,20 @@ def test_a_trial_rig_beyond_what_a_scenario_allows_is_exit_2_and_a_stopped_trial
     out = capsys.readouterr().out   # 20 N too much on every wire: the arm drifts until a suspension arm cannot follow
     assert "the simulated rig did not finish the trial: t = " in out and "suspension" in out
     assert (tmp_path / "biased.csv").exists()
+
+
+def test_a_warning_during_a_command_is_one_line(monkeypatch, capsys):
+    """The physics layer warns where it falls back to a slower backend; the command line shows it as one line."""
+    import warnings
+
+    import planner.cli.commands as commands
+    from planner.cli import main
+
+    def warning_summary(args):
+        warnings.warn("compiled simulation backend unavailable, running backend='numeric': test\nsecond line",
+                      RuntimeWarning, stacklevel=2)
+        return 0
+    monkeypatch.setattr(commands, "summary_command", warning_summary)
+    assert main(["summary"]) == 0
+    assert capsys.readouterr().err == ("spacebed: warning: compiled simulation backend unavailable, running "
+                                       "backend='numeric': test second line\n")

@@ -312,3 +312,12 @@ def test_verify_flexible_reports_the_flexible_rig_and_refuses_other_robots(tmp_p
     assert "ground_fidelity missed" in capsys.readouterr().out
     assert main(["verify", str(run), "--flexible", "-1"]) == 2
     assert "allowed a number in [1, 1e+08]" in capsys.readouterr().err
+
+
+def test_substeps_refuse_links_without_finite_natural_frequencies():
+    from types import SimpleNamespace
+
+    from dynamics.flexible.simulate import substeps_for
+    chain = SimpleNamespace(nq=4, n_links=2, natural_frequencies_hz=lambda q0: np.array([np.nan, 3.0]))
+    with pytest.raises(ValueError, match="no finite natural frequencies"):
+        substeps_for(chain, np.zeros(4), 1e-3, 0.25)

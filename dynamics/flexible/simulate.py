@@ -91,7 +91,11 @@ def substeps_for(chain: FlexibleChain, q0: np.ndarray, dt_s: float, max_omega_dt
         raise ValueError(f"max_omega_dt = {max_omega_dt!r}: must be in (0, 2] (RK4 is stable to about 2.8)")
     if chain.nq == chain.n_links:
         return 1
-    omega_max = 2.0 * math.pi * float(chain.natural_frequencies_hz(q0).max())
+    frequencies = np.asarray(chain.natural_frequencies_hz(q0), dtype=float)
+    if frequencies.size == 0 or not np.all(np.isfinite(frequencies)):
+        raise ValueError(f"the flexible links linearised about q0 have no finite natural frequencies "
+                         f"({frequencies.tolist()} Hz): a bending rigidity outside what the beam model holds")
+    omega_max = 2.0 * math.pi * float(frequencies.max())
     return max(1, math.ceil(omega_max * dt_s / max_omega_dt))
 
 

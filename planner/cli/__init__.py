@@ -24,6 +24,7 @@ import tempfile
 import threading
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import NoReturn, TextIO
@@ -256,6 +257,12 @@ def _say(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
 
+def _warn(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: TextIO | None = None,
+          line: str | None = None) -> None:
+    """A warning as one line on stderr: ``spacebed: warning: MESSAGE`` (not Python's two-line form)."""
+    _say(f"spacebed: warning: {' '.join(str(message).split())}")
+
+
 def _handle(args: argparse.Namespace) -> int:
     """Run the command with stdout guarded, flushed before the exit code is returned."""
     from planner.lanes import process_count  # here: every command's start-up need not import it
@@ -281,7 +288,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
         return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     try:
-        return _handle(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warn   # a warning of the physics layer (a slower fallback) is one line
+            return _handle(args)
     except InputError as error:
         _say(f"spacebed: error: {error}")
         return EXIT_BAD_INPUT
