@@ -7,7 +7,8 @@ For each scenario of ``planner.problem.builtin_scenarios()`` (each in its own pr
   ``$SPACEBED_CACHE`` or ``~/.cache/spacebed``, compiled on a miss), and a second build;
 - cold solve from the minimum-jerk guess; warm re-solve of the same problem from the cold
   plan, and of the problem with the target shifted (1 cm along x for position goals, 0.01 rad
-  on the first joint for joint goals) from the cold plan; every solve timed ``REPEATS`` times,
+  on the first joint for joint goals) from the cold plan (after one first warm solve, timed apart:
+  it also builds fatrop's warm-start instance); every solve timed ``REPEATS`` times,
   the median reported (wall time of ``OCP.solve``, screening rounds included);
 - knots, variables, constraints (of the full NLP, and the rows the screened NLP solved with,
   ``planner.ocp.screen``), iterations, peak RSS.
@@ -124,6 +125,9 @@ def bench_scenario(name: str) -> dict[str, Any]:
     cold, cold_wall = _solve(ocp)
     warm_same, warm_same_wall = _solve(ocp, cold)
     shifted, _, shifted_build = _timed_build(load_scenario(name, overrides=_shift_overrides(scenario)))
+    started = time.perf_counter()
+    shifted.solve(warm_start=cold)      # the first warm solve also builds fatrop's warm-start instance
+    warm_first_wall = time.perf_counter() - started
     warm_shift, warm_shift_wall = _solve(shifted, cold)
     cold_shift, cold_shift_wall = _solve(shifted)
     return {"scenario": name, "built_by": how, "robot": scenario.robot, "base": scenario.base,
@@ -132,7 +136,7 @@ def bench_scenario(name: str) -> dict[str, Any]:
             "build_cached_s": second_build, "build_shifted_s": shifted_build,
             "ocp_build_time_s": float(ocp.build_time_s),
             "cold": _plan_row(cold, cold_wall), "warm_same": _plan_row(warm_same, warm_same_wall),
-            "warm_shifted": _plan_row(warm_shift, warm_shift_wall),
+            "warm_shifted": _plan_row(warm_shift, warm_shift_wall), "warm_shifted_first_s": warm_first_wall,
             "cold_shifted": _plan_row(cold_shift, cold_shift_wall),
             "shift": _shift_overrides(scenario), "peak_rss_mib": peak_rss_mib()}
 
@@ -174,6 +178,7 @@ def bench_auto(name: str) -> dict[str, Any]:
     shifted_setup = pipeline.make_setup(load_scenario(name, overrides=_shift_overrides(scenario)))
     shifted = pipeline.build_ocp(shifted_setup, replace(pipeline.ocp_settings(shifted_setup.scenario),
                                                         knots=choice.knots))
+    shifted.solve(warm_start=cold)      # the first warm solve also builds fatrop's warm-start instance
     warm, warm_wall = _solve(shifted, cold)
     same_ocp_goal = pipeline.goal_of(shifted_setup, choice.knots)
     walls = []
@@ -271,7 +276,9 @@ def table(result: dict[str, Any]) -> str:
     lines.append("build1: first build in a fresh process (disk-cached kernels); build2: same problem again; solved: "
                  "rows of the screened NLP; warm=: same problem from the cold plan; warm+/cold+: target shifted "
                  f"({SHIFT_M * 100:g} cm / {SHIFT_RAD:g} rad) from the cold plan / from the guess; "
-                 f"solve times: median of {REPEATS}")
+                 f"solve times: median of {REPEATS} (warm+ after a first warm solve, which also builds fatrop's "
+                 "warm-start instance: " + ", ".join(f"{r['scenario']} {r['warm_shifted_first_s'] * 1e3:.0f} ms"
+                                                     for r in result["rows"] if "warm_shifted_first_s" in r) + ")")
     changes = result.get("changes", {})
     for b in changes.get("changes", []):
         lines.append(f"build after a change of {b['change']:<15} {b['build_s']:6.2f} s, compiled: "
