@@ -73,8 +73,9 @@ def _limit_dict(limit: LimitReport) -> dict[str, object]:
     return content
 
 
-def _plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule, verification: Verification
-                 ) -> dict[str, np.ndarray]:
+def plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule, verification: Verification
+                ) -> dict[str, np.ndarray]:
+    """plan.npz's arrays (DESIGN.md §5) of ``plan`` with its rig ``schedule`` (10 ms) and ``verification``."""
     samples = sample_plan(plan, setup.robot, schedule.t)
     return {
         "t_fine": verification.t[:-1], "tau_rig": verification.tau_rig,
@@ -116,6 +117,16 @@ def _write_safety_csv(setup: Setup, path: Path) -> None:
         writer.writerows(rows)
 
 
+def write_rig_files(folder: Path, setup: Setup, schedule: RigSchedule, verification: Verification) -> list[Path]:
+    """The rig's files of a run in ``folder``: one CSV per suspension arm and tension servo (``schedule``,
+    10 ms), the DD motors' schedule (1 ms) and the safety monitor's thresholds."""
+    written = write_rig_csv(schedule, folder, setup.arms)
+    written.append(write_motor_csv(verification.t[:-1], verification.tau_rig, setup.robot.arm_joint_names,
+                                   folder / "dd_motors.csv"))
+    _write_safety_csv(setup, folder / "safety.csv")
+    return [*written, folder / "safety.csv"]
+
+
 def _write_json(path: Path, content: dict[str, object]) -> None:
     path.write_text(json.dumps(content, indent=2, default=float) + "\n")
 
@@ -133,12 +144,9 @@ def write_run(out: Path, force: bool, report: dict[str, object], setup: Setup | 
         if report["status"] == PlanStatus.OK.value and setup and plan and schedule and verification:
             rig_schedule = schedule.every(SAMPLES_PER_RIG_PERIOD)
             np.savez(staging / "plan.npz", allow_pickle=False,
-                     **_plan_arrays(setup, plan, rig_schedule, verification))
+                     **plan_arrays(setup, plan, rig_schedule, verification))
             np.savez(staging / "verification.npz", allow_pickle=False, **_verification_arrays(setup, verification))
-            write_rig_csv(rig_schedule, staging / "rig", setup.arms)
-            write_motor_csv(verification.t[:-1], verification.tau_rig, setup.robot.arm_joint_names,
-                            staging / "rig" / "dd_motors.csv")
-            _write_safety_csv(setup, staging / "rig" / "safety.csv")
+            write_rig_files(staging / "rig", setup, rig_schedule, verification)
             if plots is not None:
                 plots(staging)
 

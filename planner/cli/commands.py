@@ -203,6 +203,7 @@ def verify_command(args: argparse.Namespace) -> int:
     from planner.problem import scenario_from_resolved
     from planner.rig import plan_rig_schedule
     from planner.run import check_plan_fits, load_plan
+    from planner.run_integrity import stored_differences
     from planner.setup import make_setup
     from planner.verify import verify
 
@@ -227,6 +228,12 @@ def verify_command(args: argparse.Namespace) -> int:
         print(f"faults: {json.dumps(section['detection'], default=float)}; in {run_dir / 'report.json'} \"faults\"")
     _table(verification.limits, verification.fidelity)
     ok, message = verification.ok, verification.message
+    differences = stored_differences(run_dir, setup, plan, schedule, verification)
+    if differences:   # the schedules a rig would run are not the ones just verified
+        ok = False
+        message += ("; but the folder's schedules are not those its plan gives (edited after it was written, or "
+                    "written by another version of spacebed: plan it again): " + "; ".join(differences[:4])
+                    + (f"; and {len(differences) - 4} more" if len(differences) > 4 else ""))
     if args.flexible is not None:
         from planner.flexible_check import flexible_fidelity
         figures = flexible_fidelity(setup, plan, args.flexible)
