@@ -138,6 +138,11 @@ class SuspensionArm:
         return tuple(f"{self.name}/{suffix}" for suffix in JOINT_SUFFIXES)
 
     @property
+    def joint_units(self) -> tuple[str, ...]:
+        """Each joint's unit in joint order: "rad" (revolute) or "m" (prismatic)."""
+        return tuple("rad" if "JointModelR" in joint.shortname() else "m" for joint in list(self.model.joints)[1:])
+
+    @property
     def frame_names(self) -> tuple[str, str]:
         """Names of the suspension-point frames 1 and 2."""
         return (f"{self.name}/suspension_point_1", f"{self.name}/suspension_point_2")

@@ -109,14 +109,20 @@ def rig_schedule(samples: Samples, robot: RobotModel, arms: tuple[SuspensionArm,
         tension_setpoints_N=tuple(float(x) for x in nominal_N))
 
 
+_UNITS = {"q": {"rad": "rad", "m": "m"}, "v": {"rad": "rad_s", "m": "m_s"}, "a": {"rad": "rad_s2", "m": "m_s2"},
+          "force": {"rad": "Nm", "m": "N"}}
+"""A suspension joint's column suffix per series and joint unit: revolute (rad) or prismatic (m)."""
+
+
 def write_rig_csv(schedule: RigSchedule, folder: Path, arms: tuple[SuspensionArm, ...]) -> list[Path]:
-    """One CSV per rig controller (each suspension arm, each tension servo) in ``folder``."""
+    """One CSV per rig controller (each suspension arm, each tension servo) in ``folder``; every column
+    names its unit (``left/phi_L1/q_rad``, ``left/d_sL1/force_N``, ``tension_setpoint_N``, ...)."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for i, arm in enumerate(arms):
         cols = range(4 * i, 4 * i + 4)
-        header = ["t_s"] + [f"{schedule.suspension_joint_names[c]}/{kind}" for kind in ("q", "v", "a", "force")
-                            for c in cols]
+        header = ["t_s"] + [f"{schedule.suspension_joint_names[c]}/{kind}_{_UNITS[kind][unit]}"
+                            for kind in ("q", "v", "a", "force") for c, unit in zip(cols, arm.joint_units, strict=True)]
         rows = np.column_stack([schedule.t] + [series[:, list(cols)] for series in (
             schedule.suspension_q, schedule.suspension_v, schedule.suspension_a, schedule.suspension_force)])
         written.append(_write(folder / f"suspension_arm_{arm.name}.csv", header, rows))

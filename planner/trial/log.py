@@ -250,8 +250,7 @@ def _within(log: TrialLog, quantity: str, names: tuple[str, ...], values: np.nda
 def suspension_joints(setup: Setup) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The suspension joints of ``setup``'s rig in wire order, and their units ("rad" or "m")."""
     names = tuple(n for arm in setup.arms for n in arm.joint_names)
-    units = tuple("rad" if "JointModelR" in joint.shortname() else "m"
-                  for arm in setup.arms for joint in list(arm.model.joints)[1:])
+    units = tuple(unit for arm in setup.arms for unit in arm.joint_units)
     return names, units
 
 
