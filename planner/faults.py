@@ -175,13 +175,13 @@ def _wires(setup: Setup, run: GroundResult, rows: slice, reference: np.ndarray |
 
 
 def _arm(setup: Setup, q: np.ndarray, q_reference: np.ndarray, name: str) -> dict[str, object]:
-    """The largest arm-joint difference (rad) and end-effector distance (mm) of ``q`` (K, nq) from
-    ``q_reference`` (K, nq), per joint and per end effector, as ``{name}_rad`` / ``{name}_mm``."""
+    """The largest arm-joint difference (rad) and end-effector distance (m) of ``q`` (K, nq) from
+    ``q_reference`` (K, nq), per joint and per end effector, as ``joint_{name}_rad`` / ``ee_{name}_m``."""
     robot = setup.robot
     joints = np.abs(q[:, robot.arm_q_indices] - q_reference[:, robot.arm_q_indices]).max(axis=0)
-    ee = 1e3 * np.linalg.norm(ee_positions(setup, q) - ee_positions(setup, q_reference), axis=-1).max(axis=0)
-    return {f"{name}_rad": _per(robot.arm_joint_names, joints), f"max_{name}_rad": float(joints.max()),
-            f"{name}_mm": _per(robot.ee_frames, ee), f"max_{name}_mm": float(ee.max())}
+    ee = np.linalg.norm(ee_positions(setup, q) - ee_positions(setup, q_reference), axis=-1).max(axis=0)
+    return {f"joint_{name}_rad": _per(robot.arm_joint_names, joints), f"max_joint_{name}_rad": float(joints.max()),
+            f"ee_{name}_m": _per(robot.ee_frames, ee), f"max_ee_{name}_m": float(ee.max())}
 
 
 def _limits(setup: Setup, run: FaultedRun, stopped: bool, rows: slice, space_q: np.ndarray | None
@@ -219,7 +219,7 @@ def _before_stop(setup: Setup, verification: Verification, faulted: GroundResult
     the wires against the fault-free ground run."""
     rows, base = slice(onset, end + 1), verification.ground
     return {"from_s": float(faulted.t[onset]), "to_s": float(faulted.t[end]),
-            **_arm(setup, faulted.q[rows], base.q[rows], "joint_excursion"),
+            **_arm(setup, faulted.q[rows], base.q[rows], "excursion"),
             **_wires(setup, faulted, rows, base.wire_tension[rows])}
 
 
@@ -228,4 +228,4 @@ def _after_stop(setup: Setup, stopped: GroundResult, trip: int) -> dict[str, obj
     rows = slice(trip, stopped.t.size)
     held = np.repeat(stopped.q[trip:trip + 1], stopped.t.size - trip, axis=0)
     return {"from_s": float(stopped.t[trip]), "to_s": float(stopped.t[-1]),
-            **_arm(setup, stopped.q[rows], held, "joint_drift"), **_wires(setup, stopped, rows, None)}
+            **_arm(setup, stopped.q[rows], held, "drift"), **_wires(setup, stopped, rows, None)}

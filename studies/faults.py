@@ -45,9 +45,9 @@ class FaultRow:
     - kind, time_s (s), fraction (of the manoeuvre): the fault.
     - delay_samples: monitor samples from its onset to the trip; None: not detected.
     - tripped: the channels that tripped.
-    - excursion_rad (rad), excursion_mm (mm): the arm's worst excursion before the stop against the
+    - excursion_rad (rad), excursion_m (m): the arm's worst excursion before the stop against the
       fault-free ground run (largest joint, largest end effector).
-    - drift_rad (rad), drift_mm (mm): its worst drift in the time after the stop (nan: no stop).
+    - drift_rad (rad), drift_m (m): its worst drift in the time after the stop (nan: no stop).
     - left_limits: the verification limits the run left, with their phase.
     """
 
@@ -57,9 +57,9 @@ class FaultRow:
     delay_samples: int | None
     tripped: tuple[str, ...]
     excursion_rad: float
-    excursion_mm: float
+    excursion_m: float
     drift_rad: float
-    drift_mm: float
+    drift_m: float
     left_limits: tuple[str, ...]
 
 
@@ -98,9 +98,9 @@ def fault_rows() -> list[FaultRow]:
                 tripped=tuple(sorted({str(_value(e, "channel")) for e in tripped if isinstance(e, Mapping)}))
                 if isinstance(tripped, list) else (),
                 excursion_rad=_float(section, "before_stop", "max_joint_excursion_rad"),
-                excursion_mm=_float(section, "before_stop", "max_joint_excursion_mm"),
+                excursion_m=_float(section, "before_stop", "max_ee_excursion_m"),
                 drift_rad=_float(section, "after_stop", "max_joint_drift_rad"),
-                drift_mm=_float(section, "after_stop", "max_joint_drift_mm"),
+                drift_m=_float(section, "after_stop", "max_ee_drift_m"),
                 left_limits=tuple(str(name) for name in left) if isinstance(left, list) else ()))
     return rows
 
@@ -110,8 +110,8 @@ def plot_table(rows: list[FaultRow], out_dir: Path) -> Path:
     header = ["fault", "t (s)", "delay\n(samples)", "tripped on", "before stop\n(rad)", "before stop\n(mm)",
               "after stop\n(rad)", "after stop\n(mm)"]
     cells = [[r.kind, f"{r.time_s:g}", "not detected" if r.delay_samples is None else str(r.delay_samples),
-              ", ".join(r.tripped), *(f"{value:.2e}" for value in (r.excursion_rad, r.excursion_mm, r.drift_rad,
-                                                                   r.drift_mm))]
+              ", ".join(r.tripped), *(f"{value:.2e}" for value in (r.excursion_rad, 1e3 * r.excursion_m, r.drift_rad,
+                                                                   1e3 * r.drift_m))]
              for r in rows]
     fig, ax = plt.subplots(figsize=(13, 0.3 * len(rows) + 0.8))
     ax.axis("off")
@@ -132,8 +132,8 @@ def plot_excursions(rows: list[FaultRow], out_dir: Path) -> Path:
     width, positions = 0.25, np.arange(len(kinds))
     for i, fraction in enumerate(FRACTIONS):
         by_kind = {r.kind: r for r in rows if r.fraction == fraction}
-        for ax, values in ((before, [by_kind[k].excursion_mm for k in kinds]),
-                           (after, [by_kind[k].drift_mm for k in kinds])):
+        for ax, values in ((before, [1e3 * by_kind[k].excursion_m for k in kinds]),
+                           (after, [1e3 * by_kind[k].drift_m for k in kinds])):
             ax.bar(positions + (i - 1) * width, np.maximum(values, SHOWN_ZERO_MM), width,
                    label=f"{fraction:.0%} of the manoeuvre")
     for ax, title in ((before, f"before the stop, against the fault-free run ({SHOWN_ZERO_MM:g}: stopped at the "
@@ -148,7 +148,7 @@ def plot_excursions(rows: list[FaultRow], out_dir: Path) -> Path:
 
 def study(out_dir: Path) -> dict[str, float | dict[str, float]]:
     """Plot, and return per fault (``kind@t``) the detection delay (samples; nan: not detected) and the
-    excursions (rad, mm), with the fraction detected, the largest delay and whether the target is met."""
+    excursions (rad, m), with the fraction detected, the largest delay and whether the target is met."""
     rows = fault_rows()
     plot_table(rows, out_dir)
     plot_excursions(rows, out_dir)
@@ -157,7 +157,7 @@ def study(out_dir: Path) -> dict[str, float | dict[str, float]]:
     figures: dict[str, float | dict[str, float]] = {
         "delay_samples": dict(zip(name, delays)),
         **{key: {n: getattr(r, key) for n, r in zip(name, rows)}
-           for key in ("excursion_rad", "excursion_mm", "drift_rad", "drift_mm")}}
+           for key in ("excursion_rad", "excursion_m", "drift_rad", "drift_m")}}
     detected = [d for d in delays if np.isfinite(d)]
     figures["detected_fraction"] = len(detected) / len(rows)
     figures["max_delay_samples"] = max(detected, default=float("nan"))

@@ -206,7 +206,7 @@ def test_every_fault_is_detected_within_three_samples_and_the_report_says_how_fa
     assert section["detected"] and 0 <= section["detection"]["delay_samples"] <= DETECTION_SAMPLES
     before, after = section["before_stop"], section["after_stop"]
     assert before["to_s"] == section["detection"]["time_s"]
-    assert set(before["joint_excursion_rad"]) == {"J1", "J2"} and set(before["joint_excursion_mm"]) == {"ee"}
+    assert set(before["joint_excursion_rad"]) == {"J1", "J2"} and set(before["ee_excursion_m"]) == {"ee"}
     assert before["max_joint_excursion_rad"] < 1e-3         # stopped before the arm went anywhere
     assert after["to_s"] == pytest.approx(before["to_s"] + SafetyParams().after_stop_s)
     assert section["simulation"]["stopped"] == "reached the end of the time span"

@@ -51,7 +51,7 @@ EXPECTED = {
     "flexible_links": ({"max_joint_diff_rad", "max_motor_angle_diff_rad", "max_tip_deflection_diff_m", "static_sag_m",
                         "first_mode_hz", "stiffness_within_0_006_rad_Nm2"},
                        {"flexible_links_sweep", "flexible_links_histories"}),
-    "faults": ({"delay_samples", "excursion_rad", "excursion_mm", "drift_rad", "drift_mm", "detected_fraction",
+    "faults": ({"delay_samples", "excursion_rad", "excursion_m", "drift_rad", "drift_m", "detected_fraction",
                 "max_delay_samples", "within_target"}, {"faults_table", "faults_excursion"}),
     "fidelity_envelope": ({"p50_rad", "p95_rad", "max_rad", "samples", "uncompensated_p50_rad",
                            "uncompensated_p95_rad", "within_fidelity_limit_fraction"}, {"fidelity_envelope"}),
