@@ -176,6 +176,7 @@ class TwoLinkParams:
     - joint2_mass_kg: m1, the motor of joint 2 (a point mass at joint 2) in kg; assumed.
     - tip_mass_kg: m2, the mass at the tip (a point) in kg; assumed.
     - torque_limits_Nm, speed_limits_rad_s: joint 1 and 2 limits; assumed.
+    - position_lower_rad, position_upper_rad: joint 1 and 2 ranges in rad (θ as above); assumed.
     - shoulder_height_m: height of joint 1 above the floor in m; assumed.
     - link_radius_m: rod radius for the link inertias in m; assumed.
     - collision_radii_m: radius in m of the capsule around links 1 and 2 (collision and

@@ -28,6 +28,10 @@ def check_wires_can_hold(lumped_masses_kg: dict[str, float], wires: WireParams,
 class SystemParams:
     """The robot on its test bed; checks that the wires can carry the arms.
 
+    Fields:
+    - robot: the space robot (base and two arms).
+    - rig: the ground test bed (wires, tension servos, suspension arms, mounts).
+
     Raises ValueError if a gravity-cancelling tension (J3 or J5 wire) lies
     outside the usable range of the tension sensors.
     """
