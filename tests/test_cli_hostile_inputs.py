@@ -137,14 +137,11 @@ def test_usage_errors_are_one_line_on_stderr(argv, tmp_path, capsys, monkeypatch
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_trial_rig_beyond_what_a_scenario_allows_is_exit_2_and_a_stopped_trial_is_exit_1(tmp_path, capsys):
+def test_a_trial_rig_beyond_what_a_scenario_allows_is_exit_2_and_a_stopped_trial_is_exit_1(run_copy, tmp_path,
+                                                                                             capsys):
     """``--rig`` values keep to the ranges of a scenario's ``[rig]``; a rig the simulation cannot
     finish on writes its log up to the stop and says so (exit 1: the trial failed)."""
-    from planner.cli import main
-
-    run = tmp_path / "run"
-    assert main(["plan", "two-link-point-to-point", "--no-plots", "--out", str(run)]) == 0
-    capsys.readouterr()
+    run = run_copy
     assert main(["trial", str(run), "--out", str(tmp_path / "huge.csv"), "--rig", "pulley_friction_N=1e308"]) == 2
     err = capsys.readouterr().err
     assert "pulley_friction_N" in err and "<= 50" in err and not (tmp_path / "huge.csv").exists()
