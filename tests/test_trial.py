@@ -320,3 +320,14 @@ def test_reader_never_fails_unnamed(short_log_lines: list[str], tmp_path_factory
         assert str(path) in str(error)
     else:
         assert log.rows >= 2 and np.all(np.isfinite(log.q))
+
+
+def test_a_wire_the_logs_do_not_determine_adds_no_degree_of_freedom_to_the_agreement_test() -> None:
+    """Three determined wires spread by 15 (χ²: 13.8 at 0.999 for 2 degrees of freedom, 16.3 for 3) disagree; a
+    quantity only one wire determines has nothing to disagree with."""
+    from planner.trial.rig_fit import differing
+
+    a = np.sqrt(7.5)
+    values = np.array([[a, -a, 0.0, 99.0], [0.0] * 4, [0.0, 0.0, 0.0, 5.0], [0.0] * 4])
+    sd = np.array([[1.0, 1.0, 1.0, np.inf], [1.0] * 4, [np.inf, np.inf, np.inf, 1.0], [1.0] * 4])
+    assert differing(values, sd) == (FITTED[0],)

@@ -36,7 +36,8 @@ VELOCITY_RANGE_M_S = (1e-4, 0.1)
 determine it, a pay-out that never slows near zero, can leave it anywhere)."""
 
 AGREEMENT = 0.999
-"""The wires' values disagree where their spread exceeds this quantile of χ² (nw − 1 degrees of freedom)."""
+"""The wires' values disagree where their spread exceeds this quantile of χ² (one degree of freedom fewer
+than the wires whose value the logs determine)."""
 
 SCENARIO_KEYS = {"effective_mass_kg": "effective_mass_kg", "residual_friction_N": "pulley_friction_N",
                  "friction_velocity_m_s": "friction_velocity_m_s", "sensor_bias_N": "sensor_bias_N"}
@@ -58,10 +59,9 @@ def differing(values: np.ndarray, sd: np.ndarray) -> tuple[str, ...]:
     """The quantities of :data:`FITTED` whose wires' values (4, nw), with standard deviations ``sd``,
     disagree beyond their noise (:data:`AGREEMENT`): there one value for every wire does not
     describe the rig."""
-    if values.shape[1] < 2:
-        return ()
-    bound = chi2.ppf(AGREEMENT, values.shape[1] - 1)
-    return tuple(name for name, s in zip(FITTED, spread(values, sd)) if s > bound)
+    freedom = np.isfinite(sd).sum(axis=1) - 1     # a wire the logs do not determine adds no degree of freedom
+    return tuple(name for name, s, dof in zip(FITTED, spread(values, sd), freedom, strict=True)
+                 if dof > 0 and s > chi2.ppf(AGREEMENT, dof))
 
 
 @dataclass(frozen=True)
