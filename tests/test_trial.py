@@ -325,9 +325,26 @@ def test_reader_never_fails_unnamed(short_log_lines: list[str], tmp_path_factory
 def test_a_wire_the_logs_do_not_determine_adds_no_degree_of_freedom_to_the_agreement_test() -> None:
     """Three determined wires spread by 15 (χ²: 13.8 at 0.999 for 2 degrees of freedom, 16.3 for 3) disagree; a
     quantity only one wire determines has nothing to disagree with."""
-    from planner.trial.rig_fit import differing
+    from planner.trial.rig_fit import differing, spread
 
     a = np.sqrt(7.5)
     values = np.array([[a, -a, 0.0, 99.0], [0.0] * 4, [0.0, 0.0, 0.0, 5.0], [0.0] * 4])
     sd = np.array([[1.0, 1.0, 1.0, np.inf], [1.0] * 4, [np.inf, np.inf, np.inf, 1.0], [1.0] * 4])
-    assert differing(values, sd) == (FITTED[0],)
+    covariance = np.stack([np.diag(np.where(np.isfinite(row), row, 0.0) ** 2) for row in sd])
+    statistic, freedom = spread(values, sd, covariance)
+    assert statistic[0] == pytest.approx(15.0) and list(freedom) == [2, 3, 0, 3]
+    assert differing(values, sd, covariance) == (FITTED[0],)
+
+
+def test_the_agreement_test_reads_the_wires_correlation() -> None:
+    """Two wires whose estimates correlate at 0.9 (fitted together) and differ by 0.5 sd: independent, that is
+    a spread of 0.125; with the correlation the difference's variance is 0.2 sd², a spread of 1.25."""
+    from planner.trial.rig_fit import spread
+
+    values = np.array([[0.25, -0.25]] + [[0.0, 0.0]] * 3)
+    sd = np.ones((4, 2))
+    covariance = np.stack([np.array([[1.0, 0.9], [0.9, 1.0]])] + [np.eye(2)] * 3)
+    statistic, freedom = spread(values, sd, covariance)
+    assert statistic[0] == pytest.approx(0.25 / 0.2) and freedom[0] == 1
+    independent, _ = spread(values, sd, np.stack([np.eye(2)] * 4))
+    assert independent[0] == pytest.approx(0.125)

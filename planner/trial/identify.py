@@ -161,6 +161,16 @@ class _Layout:
         return np.hstack([full[:, i].sum(axis=1, keepdims=True) if shared else full[:, i]
                           for i, shared in enumerate(self.shared)])
 
+    def covariances(self, values: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+        """Per quantity, the covariance (4, nw, nw) of the wires' values from that of the fitted vector."""
+        index = np.cumsum([0] + [1 if shared else self.nw for shared in self.shared])
+        out = np.empty((len(self.shared), self.nw, self.nw))
+        for i, shared in enumerate(self.shared):
+            rows = np.zeros(self.nw, dtype=int) + index[i] if shared else np.arange(index[i], index[i + 1])
+            scale = values[i] if i == VELOCITY else np.ones(self.nw)     # d exp(x)/dx at the value
+            out[i] = scale[:, None] * covariance[np.ix_(rows, rows)] * scale[None, :]
+        return out
+
     def deviations(self, values: np.ndarray, sd: np.ndarray) -> np.ndarray:
         """Standard deviations (4, nw) of the values from those of the fitted vector."""
         shaped = np.array([np.broadcast_to(part, self.nw) for part in self._split(sd)], dtype=float)
@@ -168,8 +178,10 @@ class _Layout:
         return shaped
 
 
-def _solve(data: _Data, layout: _Layout, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The least-squares values (4, nw) from ``start`` (4, nw), and their standard deviations (4, nw)."""
+def _solve(data: _Data, layout: _Layout, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares values (4, nw) from ``start`` (4, nw), their standard deviations (4, nw) and,
+    per quantity, the covariance of its wires' values (4, nw, nw; the wires are fitted together, so the
+    arm channel correlates them)."""
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def problem(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,10 +207,11 @@ def _solve(data: _Data, layout: _Layout, start: np.ndarray) -> tuple[np.ndarray,
     _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
     scale = float(residual @ residual) / max(residual.size - solution.x.size, 1)
     kept = singular > SINGULAR * singular[0]
-    variance = (vt[kept].T ** 2 / singular[kept] ** 2).sum(axis=1) * scale
+    covariance = (vt[kept].T / singular[kept] ** 2) @ vt[kept] * scale
     undetermined = np.abs(vt[~kept]).max(axis=0) > 1e-6 if (~kept).any() else np.zeros(solution.x.size, bool)
     values = layout.values(solution.x)
-    return values, layout.deviations(values, np.where(undetermined, np.inf, np.sqrt(variance)))
+    sd = layout.deviations(values, np.where(undetermined, np.inf, np.sqrt(np.diag(covariance))))
+    return values, sd, layout.covariances(values, covariance)
 
 
 def fit_rig(logs: Sequence[TrialLog], setup: Setup) -> RigFit:
@@ -221,18 +234,19 @@ def fit_rig(logs: Sequence[TrialLog], setup: Setup) -> RigFit:
     for _ in range(2):
         tension_res, arm_res = data.residuals(values)
         data = data.weighted(_rms(tension_res), _rms(arm_res))
-        values, sd = _solve(data, _Layout(nw, (False,) * len(FITTED)), values)
-    common, common_sd = _solve(data, _Layout(nw, (True,) * len(FITTED)), values)
-    shared = tuple(name not in differing(values, sd) for name in FITTED)
+        values, sd, covariance = _solve(data, _Layout(nw, (False,) * len(FITTED)), values)
+    common, common_sd, _ = _solve(data, _Layout(nw, (True,) * len(FITTED)), values)
+    shared = tuple(name not in differing(values, sd, covariance) for name in FITTED)
     if all(shared):
         refined, refined_sd = common, common_sd
     elif not any(shared):
         refined, refined_sd = values, sd
     else:
-        refined, refined_sd = _solve(data, _Layout(nw, shared), values)
+        refined, refined_sd, _ = _solve(data, _Layout(nw, shared), values)
     tension_res, arm_res = data.residuals(values)
     return RigFit(wire_names=tuple(setup.robot.gimbal_frames), per_wire=values,
-                  per_wire_sd=sd, common=common[:, 0], common_sd=common_sd[:, 0], refined=refined,
+                  per_wire_sd=sd, per_wire_covariance=covariance, common=common[:, 0], common_sd=common_sd[:, 0],
+                  refined=refined,
                   refined_sd=refined_sd, tension_rms_N=_rms(tension_res), arm_rms_Nms=_rms(arm_res),
                   logs=tuple(log.source for log in logs), rows=sum(log.rows for log in fitted), model=model,
                   seconds=time.perf_counter() - started)

@@ -36,8 +36,11 @@ VELOCITY_RANGE_M_S = (1e-4, 0.1)
 determine it, a pay-out that never slows near zero, can leave it anywhere)."""
 
 AGREEMENT = 0.999
-"""The wires' values disagree where their spread exceeds this quantile of χ² (one degree of freedom fewer
-than the wires whose value the logs determine)."""
+"""The wires' values disagree where their spread exceeds this quantile of χ² (its degrees of freedom: one
+fewer than the wires whose value the logs determine, or the rank of their differences' covariance)."""
+
+RANK_TOLERANCE = 1e-10
+"""Eigenvalues of the differences' covariance below this fraction of the largest count for nothing."""
 
 SCENARIO_KEYS = {"effective_mass_kg": "effective_mass_kg", "residual_friction_N": "pulley_friction_N",
                  "friction_velocity_m_s": "friction_velocity_m_s", "sensor_bias_N": "sensor_bias_N"}
@@ -45,22 +48,34 @@ SCENARIO_KEYS = {"effective_mass_kg": "effective_mass_kg", "residual_friction_N"
 friction is written as the pulley friction before compensation)."""
 
 
-def spread(values: np.ndarray, sd: np.ndarray) -> np.ndarray:
-    """Per quantity (4,), how far the wires' values (4, nw) are from their inverse-variance weighted
-    mean with standard deviations ``sd`` (4, nw): the sum over wires of ((value − mean) / sd)², about
-    nw − 1 where the wires agree (a wire whose value the logs do not determine counts nothing)."""
-    weight = np.where(np.isfinite(sd), 1.0 / np.maximum(sd, 1e-150) ** 2, 0.0)
-    total = np.maximum(weight.sum(axis=1, keepdims=True), 1e-300)
-    mean = (weight * np.where(weight > 0.0, values, 0.0)).sum(axis=1, keepdims=True) / total
-    return (weight * (np.where(weight > 0.0, values, 0.0) - mean) ** 2).sum(axis=1)
+def spread(values: np.ndarray, sd: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per quantity (4,), how far the wires' values (4, nw) are from one value for all of them, in
+    their noise, and its degrees of freedom: ``dᵀ(CΣC)⁺d`` of the differences from their mean
+    ``d = Cx`` (``C = I − 11ᵀ/n``) with the covariance ``Σ`` (4, nw, nw) of the values the logs
+    determine (finite standard deviation ``sd``; the wires are fitted together, so their values
+    correlate), χ²-distributed with the rank of ``CΣC`` degrees of freedom where the wires agree."""
+    statistic, freedom = np.zeros(len(values)), np.zeros(len(values), dtype=int)
+    for i, (row, deviation, block) in enumerate(zip(values, sd, covariance, strict=True)):
+        known = np.isfinite(deviation)
+        n = int(known.sum())
+        if n < 2:
+            continue
+        centring = np.eye(n) - 1.0 / n
+        differences = centring @ np.asarray(row, dtype=float)[known]
+        eigenvalues, vectors = np.linalg.eigh(centring @ block[np.ix_(known, known)] @ centring)
+        used = eigenvalues > RANK_TOLERANCE * max(float(eigenvalues.max()), 1e-300)
+        projected = vectors[:, used].T @ differences
+        statistic[i] = float(np.sum(projected**2 / eigenvalues[used]))
+        freedom[i] = int(used.sum())
+    return statistic, freedom
 
 
-def differing(values: np.ndarray, sd: np.ndarray) -> tuple[str, ...]:
-    """The quantities of :data:`FITTED` whose wires' values (4, nw), with standard deviations ``sd``,
-    disagree beyond their noise (:data:`AGREEMENT`): there one value for every wire does not
-    describe the rig."""
-    freedom = np.isfinite(sd).sum(axis=1) - 1     # a wire the logs do not determine adds no degree of freedom
-    return tuple(name for name, s, dof in zip(FITTED, spread(values, sd), freedom, strict=True)
+def differing(values: np.ndarray, sd: np.ndarray, covariance: np.ndarray) -> tuple[str, ...]:
+    """The quantities of :data:`FITTED` whose wires' values (4, nw), with standard deviations ``sd``
+    and covariances ``covariance`` (4, nw, nw), disagree beyond their noise (:data:`AGREEMENT`):
+    there one value for every wire does not describe the rig."""
+    statistic, freedom = spread(values, sd, covariance)
+    return tuple(name for name, s, dof in zip(FITTED, statistic, freedom, strict=True)
                  if dof > 0 and s > chi2.ppf(AGREEMENT, dof))
 
 
@@ -97,7 +112,8 @@ class RigFit:
     """The rig's tension servos identified from trial logs.
 
     - wire_names: the wires (nw,), in the run's order.
-    - per_wire, per_wire_sd: (4, nw), rows in :data:`FITTED` order, each wire its own values.
+    - per_wire, per_wire_sd: (4, nw), rows in :data:`FITTED` order, each wire its own values;
+      per_wire_covariance (4, nw, nw): per quantity, the covariance of the wires' values.
     - common, common_sd: (4,), one value for every wire.
     - refined, refined_sd: (4, nw), the refined rig model's fit: each wire its own values of the
       quantities that differ (:meth:`differing`), one value for every wire of the others.
@@ -110,6 +126,7 @@ class RigFit:
     wire_names: tuple[str, ...]
     per_wire: np.ndarray
     per_wire_sd: np.ndarray
+    per_wire_covariance: np.ndarray
     common: np.ndarray
     common_sd: np.ndarray
     refined: np.ndarray
@@ -131,12 +148,12 @@ class RigFit:
 
     def spread(self) -> np.ndarray:
         """Per quantity (4,), the spread of the wires' own values (:func:`spread`)."""
-        return spread(self.per_wire, self.per_wire_sd)
+        return spread(self.per_wire, self.per_wire_sd, self.per_wire_covariance)[0]
 
     def differing(self) -> tuple[str, ...]:
         """The quantities whose wires disagree beyond their noise (:func:`differing`): the refined rig
         model gives every wire its own value of these."""
-        return differing(self.per_wire, self.per_wire_sd)
+        return differing(self.per_wire, self.per_wire_sd, self.per_wire_covariance)
 
     def pulley_friction_N(self, residual_N: np.ndarray | float) -> np.ndarray:
         """The pulley friction before compensation (N) that leaves ``residual_N`` with the model's
