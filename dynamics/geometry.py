@@ -44,7 +44,7 @@ from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
 
 __all__ = ["FAMILIES", "Beam", "Box", "Capsule", "CollisionModel", "LinkBody", "Pair", "Wire", "beam_frames",
-           "collision_model"]
+           "collision_model", "point_distance"]
 
 FAMILIES = ("self_collision", "wire_interference", "suspension_collision")
 """The three families of pairs, in report order."""
@@ -282,20 +282,20 @@ def _adjacent(model: pin.Model, a: int, b: int, carriers: set[int]) -> bool:
     return a == b or _parent_body_joint(model, a, carriers) == b or _parent_body_joint(model, b, carriers) == a
 
 
+def point_distance(shape: Capsule | Box, point_m: np.ndarray) -> float:
+    """Signed distance (m, negative inside) of the point ``point_m`` (3,) from ``shape``, both in
+    the shape's body frame."""
+    if isinstance(shape, Capsule):
+        start, axis = np.array(shape.start_m), np.array(shape.end_m) - np.array(shape.start_m)
+        along = float(np.clip(np.dot(point_m - start, axis) / max(float(np.dot(axis, axis)), 1e-300), 0.0, 1.0))
+        return float(np.linalg.norm(point_m - start - along * axis)) - shape.radius_m
+    local = np.abs(np.array(shape.rotation).T @ (point_m - np.array(shape.centre_m))) - np.array(shape.half_m)
+    return float(np.linalg.norm(np.maximum(local, 0.0)) + min(float(local.max()), 0.0))
+
+
 def _point_in(body: LinkBody, point_in_frame: np.ndarray) -> bool:
     """True if the point (m, in the body's frame) lies in one of the body's shapes."""
-    for shape in body.shapes:
-        if isinstance(shape, Capsule):
-            a, b = np.array(shape.start_m), np.array(shape.end_m)
-            u = b - a
-            s = np.clip((point_in_frame - a) @ u / max(u @ u, 1e-24), 0.0, 1.0)
-            if np.linalg.norm(a + s * u - point_in_frame) <= shape.radius_m:
-                return True
-        else:
-            local = np.array(shape.rotation).T @ (point_in_frame - np.array(shape.centre_m))
-            if np.all(np.abs(local) <= np.array(shape.half_m)):
-                return True
-    return False
+    return any(point_distance(shape, point_in_frame) <= 0.0 for shape in body.shapes)
 
 
 def _holds_gimbal(robot: RobotModel, body: LinkBody, gimbal: str) -> bool:

@@ -7,8 +7,9 @@ interpolated linearly between the samples.  The loop is linear in its states ``s
 the pay-out enters only as a forcing, so every step is the same affine map ``s' = M s + c_k``:
 ``M`` the step from the unit states without pay-out, ``c_k`` the step from rest with the
 step's pay-out (all steps at once), each wire with its own servo; the recurrence itself is a
-loop of 2×2 products per wire (6 ms for 4 s of four wires).  ``scipy.signal.lfilter`` runs it in 0.1 ms, but importing
-``scipy.signal`` (which imports ``scipy.stats``) cost 0.44 s of every ``spacebed plan``.
+loop of 2×2 products, the wires' in one batched product a step (10 ms for 4 s of four wires).
+``scipy.signal.lfilter`` runs it in 0.1 ms, but importing ``scipy.signal`` (which imports
+``scipy.stats``) cost 0.44 s of every ``spacebed plan``.
 """
 
 from __future__ import annotations
@@ -60,9 +61,9 @@ def predicted_tension(loop: TensionServo, nominal_N: np.ndarray, t: np.ndarray,
                          f"{steps.max()!r} s")
     nw = rate.shape[1]
     unit = np.broadcast_to(np.eye(2)[:, :, None], (2, 2, nw))
-    step = _step(loop, unit, np.zeros(nw), np.zeros(nw), dt)           # (2, 2, nw): column j from unit state j
-    forcing = _step(loop, np.zeros((2, *rate[1:].shape)), rate[:-1], rate[1:], dt)
-    states = np.zeros((rate.shape[0], 2, nw))
+    step = _step(loop, unit, np.zeros(nw), np.zeros(nw), dt).transpose(2, 0, 1)   # (nw, 2, 2): each wire's map
+    forcing = _step(loop, np.zeros((2, *rate[1:].shape)), rate[:-1], rate[1:], dt).transpose(1, 2, 0)[..., None]
+    states = np.zeros((rate.shape[0], nw, 2, 1))
     for k in range(1, rate.shape[0]):
-        states[k] = np.einsum("ijw,jw->iw", step, states[k - 1]) + forcing[:, k - 1]
-    return held + states[:, 0]
+        states[k] = step @ states[k - 1] + forcing[k - 1]
+    return held + states[:, :, 0, 0]

@@ -32,38 +32,13 @@ from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as connection_wait
 from typing import Any, TypeVar
 
-from planner.errors import InputError
-
-PROCESSES_ENV = "SPACEBED_PROCESSES"
-"""Environment variable: the processes working at once on independent jobs (≥ 1)."""
-
-DEFAULT_PROCESSES = 2
-"""Processes used where ``SPACEBED_PROCESSES`` is unset and this process may use that many CPUs."""
-
-MAX_PROCESSES = 64
-"""Most processes ``SPACEBED_PROCESSES`` may ask for."""
+from planner.processes import process_count
 
 T = TypeVar("T")
 
 _jobs: Sequence[Callable[[], Any]] = ()
 """The jobs of the running :func:`forked`, which its forked processes inherit (a closure cannot be
 pickled to a process, an index can)."""
-
-
-def process_count() -> int:
-    """The processes working at once: ``SPACEBED_PROCESSES``, else min(2, the CPUs this process may
-    run on); InputError for a value that is not an integer from 1 to MAX_PROCESSES."""
-    given = os.environ.get(PROCESSES_ENV, "").strip()
-    if not given:
-        return min(DEFAULT_PROCESSES, len(os.sched_getaffinity(0)))
-    try:
-        count = int(given)
-    except ValueError:
-        count = 0
-    if not 1 <= count <= MAX_PROCESSES:
-        raise InputError(f"environment variable {PROCESSES_ENV} = {given[:80]!r}: allowed an integer from 1 to "
-                         f"{MAX_PROCESSES} (the processes working at once on a run's replays and figures), or unset")
-    return count
 
 
 def _done(job: Callable[[], T]) -> Future[T]:

@@ -120,11 +120,24 @@ def _protected(real: Path) -> str | None:
 # --- checks before any work -----------------------------------------------------------
 
 
-def _path_limit(folder: Path, name: str, fallback: int) -> int:
+def path_limit(folder: Path, name: str, fallback: int) -> int:
+    """``os.pathconf(folder, name)`` (``PC_NAME_MAX``, ``PC_PATH_MAX``), ``fallback`` where it cannot tell."""
     try:
         return os.pathconf(folder, name)
     except (OSError, ValueError):
         return fallback
+
+
+def special_root(real: Path) -> Path | None:
+    """The kernel interface (:data:`SPECIAL_ROOTS`: /dev, /proc, /sys) the real path ``real`` lies in, or None."""
+    return next((root for root in SPECIAL_ROOTS if real == root or root in real.parents), None)
+
+
+def nearest_existing(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (a link counts, followed or not)."""
+    while not os.path.lexists(path):
+        path = path.parent
+    return path
 
 
 def _location(out: str | Path, option: str) -> Path:
@@ -135,22 +148,20 @@ def _location(out: str | Path, option: str) -> Path:
     if "\0" in given:
         raise InputError(f"{option} {given!r}: a path with a NUL character")
     real = Path(os.path.realpath(given))
-    for root in SPECIAL_ROOTS:
-        if real == root or root in real.parents:
-            raise InputError(f"{option} {given}: under {root}, a kernel interface; results go to a normal folder")
-    anchor = real.parent
-    while not os.path.lexists(anchor):
-        anchor = anchor.parent
+    root = special_root(real)
+    if root is not None:
+        raise InputError(f"{option} {given}: under {root}, a kernel interface; results go to a normal folder")
+    anchor = nearest_existing(real.parent)
     if not anchor.is_dir():
         raise InputError(f"{option} {given}: {anchor} is {describe(anchor)}, not a folder")
     if not os.access(anchor, os.W_OK | os.X_OK):
         raise InputError(f"{option} {given}: the folder {anchor} is not writable")
-    name_max = _path_limit(anchor, "PC_NAME_MAX", _NAME_MAX_FALLBACK)
+    name_max = path_limit(anchor, "PC_NAME_MAX", _NAME_MAX_FALLBACK)
     for part in real.relative_to(anchor).parts:
         if len(os.fsencode(part)) > name_max:
             raise InputError(f"{option} {given}: the name {part[:40]!r}... is {len(os.fsencode(part))} bytes "
                              f"long; at most {name_max} allowed here")
-    path_max = _path_limit(anchor, "PC_PATH_MAX", _PATH_MAX_FALLBACK)
+    path_max = path_limit(anchor, "PC_PATH_MAX", _PATH_MAX_FALLBACK)
     if len(os.fsencode(real)) + _STAGING_EXTRA_BYTES >= path_max:
         raise InputError(f"{option} {given}: the path is {len(os.fsencode(real))} bytes long; at most "
                          f"{path_max - _STAGING_EXTRA_BYTES - 1} allowed here")
@@ -218,7 +229,6 @@ def check_out_folder(out: str | Path, option: str = "--out") -> Path:
 
 
 _FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})  # a full disk or quota: free space
-_STAGING_NAME = re.compile(r"\..*\.spacebed-(run|file)\.\d+\.")
 
 
 def _shown_path(filename: object, out: str | Path) -> str:
@@ -227,7 +237,8 @@ def _shown_path(filename: object, out: str | Path) -> str:
     if not isinstance(filename, str | bytes):
         return str(out)
     parts = Path(os.fsdecode(filename)).parts
-    hidden = [i for i, part in enumerate(parts) if _STAGING_NAME.match(part)]
+    staging = [_leftover_pattern(Path(out).name, role) for role in ("run", "file")]
+    hidden = [i for i, part in enumerate(parts) if any(pattern.fullmatch(part) for pattern in staging)]
     return str(Path(out, *parts[hidden[-1] + 1:]) if hidden else Path(*parts))
 
 

@@ -26,6 +26,9 @@ class LimitReport:
     - bound: the bound it is measured against, in ``unit``.
     - margin: ``bound - |worst|`` style distance to the bound (negative: violated), in ``unit``.
     - where: what the worst value belongs to (joint, wire, time).
+
+    A limit whose quantity has no value (NaN: e.g. a suspension arm's IK where it cannot reach) is
+    not ok, and is never shown as a number (:attr:`defined`).
     """
 
     name: str
@@ -41,17 +44,25 @@ class LimitReport:
         return self.margin >= -1e-9 * max(1.0, abs(self.bound))
 
     @property
+    def defined(self) -> bool:
+        """False where the worst value is not a number (the quantity had no value)."""
+        return not np.isnan(self.worst)
+
+    @property
     def ratio(self) -> float:
         """|worst| / bound (≤ 1 holds) for limits whose bound is positive."""
         return abs(self.worst) / self.bound if self.bound > 0 else float("nan")
 
     def describe(self) -> str:
         """One line for messages: name, where, worst value against its bound."""
-        return f"{self.name} ({self.where}: {self.worst:.4g} against {self.bound:.4g} {self.unit})"
+        worst = f"{self.worst:.4g}" if self.defined else "no value"
+        return f"{self.name} ({self.where}: {worst} against {self.bound:.4g} {self.unit})"
 
     def to_dict(self) -> dict[str, object]:
-        return {"worst": self.worst, "bound": self.bound, "margin": self.margin, "unit": self.unit,
-                "ok": self.ok, "where": self.where}
+        """The report's entry (JSON values: an undefined worst value and its margin are null)."""
+        return {"worst": self.worst if self.defined else None, "bound": self.bound,
+                "margin": self.margin if self.defined else None, "unit": self.unit, "ok": self.ok,
+                "where": self.where}
 
 
 def margins(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -55,22 +55,13 @@ def report_dict(setup: Setup, plan: Plan, status: PlanStatus, limits: tuple[Limi
         "message": message,
         "scenario": setup.scenario.to_dict(),
         "solver": plan.solver.to_dict(),
-        "limits": {limit.name: _limit_dict(limit) for limit in limits},
-        "limits_at_knots": {limit.name: _limit_dict(limit) for limit in plan.limits},
+        "limits": {limit.name: limit.to_dict() for limit in limits},
+        "limits_at_knots": {limit.name: limit.to_dict() for limit in plan.limits},
         "fidelity": verification.fidelity if verification is not None else {},
         "rig_uncertainty": {"joint_error_by_corner_rad": verification.corner_errors} if verification else {},
         "duration_s": plan.duration_s,
         "knots": int(plan.t_knots.size - 1),
     }
-
-
-def _limit_dict(limit: LimitReport) -> dict[str, object]:
-    """``limit.to_dict()``, a NaN worst value (a limit with no value, never a number) and its
-    margin as null."""
-    content = limit.to_dict()
-    if np.isnan(limit.worst):
-        content |= {"worst": None, "margin": None}
-    return content
 
 
 def plan_arrays(setup: Setup, plan: Plan, schedule: RigSchedule, verification: Verification

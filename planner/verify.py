@@ -203,7 +203,7 @@ def _common(*series: np.ndarray) -> int:
 def _joint_error(arm_q: np.ndarray, space: SimulationResult, ground: SimulationResult) -> float:
     """Largest arm-joint difference in rad of a ground run (recorded every few steps, maybe
     stopped early) from the space run (recorded every step), on their common samples."""
-    every = max(1, int(round((ground.t[1] - ground.t[0]) / (space.t[1] - space.t[0]))))
+    every = max(1, int(round((ground.t[1] - ground.t[0]) / (space.t[1] - space.t[0])))) if ground.t.size > 1 else 1
     reference = space.q[::every][:ground.q.shape[0], arm_q]
     return float(np.abs(reference - ground.q[:reference.shape[0], arm_q]).max())
 
@@ -255,10 +255,10 @@ def verify(setup: Setup, plan: Plan, fine: RigSchedule, tracking: bool = False,
     limits = tuple(reports)
     drift = float(attitude_angle(space.base_pose)[-1]) if space.base_pose is not None else 0.0
     planned_drift = float(attitude_angle(planned.q[:, :7])[-1]) if robot.floating else 0.0
-    flown, tested = _common(space.q, planned.q), _common(space.q, ground.q)
+    flown = _common(space.q, planned.q)
     fidelity = {
         "max_joint_error_plan_vs_space_rad": float(np.abs(space.q[:flown, arm_q] - planned.q[:flown, arm_q]).max()),
-        "max_joint_error_space_vs_ground_rad": float(np.abs(space.q[:tested, arm_q] - ground.q[:tested, arm_q]).max()),
+        "max_joint_error_space_vs_ground_rad": _joint_error(arm_q, space, ground),
         "max_ee_error_space_vs_ground_m": float(ee_distance.max()),
         "max_joint_error_space_vs_ground_uncompensated_rad": _joint_error(arm_q, space, uncompensated),
         "worst_case_joint_error_space_vs_ground_rad": max(corner_error.values(), default=0.0),

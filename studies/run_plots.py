@@ -8,6 +8,8 @@ written by the planner; :func:`plot_run` reads both and writes six PNGs into
 from __future__ import annotations
 
 import argparse
+import zipfile
+import zlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -38,12 +40,18 @@ Arrays = dict[str, np.ndarray]
 
 
 def load_npz(path: Path, keys: Iterable[str]) -> Arrays:
-    """The arrays ``keys`` of the archive ``path``; ``ValueError`` naming the file and a missing key."""
-    with np.load(path, allow_pickle=False) as archive:
-        missing = [key for key in keys if key not in archive.files]
-        if missing:
-            raise ValueError(f"{path}: missing key(s) {', '.join(repr(key) for key in missing)}")
-        return {key: archive[key] for key in keys}
+    """The arrays ``keys`` of the archive ``path``; ``ValueError`` naming the file and a missing key, or
+    a file that is not a readable .npz archive (damaged, truncated)."""
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a NumPy .npz archive (not a zip file): a damaged run folder")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            missing = [key for key in keys if key not in archive.files]
+            if missing:
+                raise ValueError(f"{path}: missing key(s) {', '.join(repr(key) for key in missing)}")
+            return {key: archive[key] for key in keys}
+    except (zipfile.BadZipFile, zlib.error, EOFError) as error:
+        raise ValueError(f"{path}: a damaged .npz archive ({error}): a damaged run folder") from error
 
 
 def _check_columns(path: Path, arrays: Mapping[str, np.ndarray], keys: Sequence[str], names_key: str,

@@ -39,7 +39,7 @@ def test_a_goal_whose_end_effector_body_would_touch_the_base_is_exit_2_naming_it
 
 def test_point_distances_of_the_base_check_are_signed():
     from dynamics.geometry import Box, Capsule
-    from planner.problem.targets import _point_distance
+    from dynamics.geometry import point_distance as _point_distance
     box = Box((0.0, 0.0, 0.5), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (0.4, 0.5, 0.4))
     assert _point_distance(box, np.array([0.0, 0.0, 1.0])) == pytest.approx(0.1)
     assert _point_distance(box, np.array([0.3, 0.0, 0.5])) == pytest.approx(-0.1)
@@ -134,7 +134,6 @@ def test_dev_full_in_the_executable_is_exit_2(tmp_path):
 
 
 def test_a_nan_limit_goes_into_report_json_as_null():
-    from planner.run import _limit_dict
-    content = _limit_dict(LimitReport("sigma", "rad", float("nan"), 2.6, float("-inf")))
+    content = LimitReport("sigma", "rad", float("nan"), 2.6, float("-inf")).to_dict()
     assert content["worst"] is None and content["margin"] is None and content["ok"] is False
     assert "NaN" not in json.dumps(content) and np.isfinite(content["bound"])

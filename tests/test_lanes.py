@@ -21,9 +21,10 @@ from dynamics.errors import SuspensionReachError
 from planner.certification import certify
 from planner.cli import main
 from planner.errors import InputError, ScenarioError
-from planner.lanes import MAX_PROCESSES, PROCESSES_ENV, ahead, forked, in_processes, process_count
+from planner.lanes import ahead, forked, in_processes
 from planner.pipeline import build_ocp, make_setup
 from planner.problem import load_scenario
+from planner.processes import MAX_PROCESSES, PROCESSES_ENV, process_count
 
 
 def _square(x: int) -> int:

@@ -144,16 +144,14 @@ def _cache_problem(given: str) -> str | None:
     """Why ``given`` cannot be the kernel cache folder, or None: an existing folder (read-only
     is allowed: its kernels are read), or a path that a folder can be created at."""
     from planner.errors import CONTROL_CHARACTERS
-    from planner.output import SPECIAL_ROOTS
+    from planner.output import nearest_existing, special_root
     if CONTROL_CHARACTERS.search(given):
         return "a path with a control character"
     real = Path(os.path.realpath(given))
-    for root in SPECIAL_ROOTS:
-        if real == root or root in real.parents:
-            return f"under {root}, a kernel interface"
-    anchor = real
-    while not os.path.lexists(anchor):
-        anchor = anchor.parent
+    root = special_root(real)
+    if root is not None:
+        return f"under {root}, a kernel interface"
+    anchor = nearest_existing(real)
     if not anchor.is_dir():
         return f"{anchor} is not a folder"
     longest = max((len(os.fsencode(part)) for part in real.relative_to(anchor).parts), default=0)
@@ -265,7 +263,7 @@ def _warn(message: Warning | str, category: type[Warning], filename: str, lineno
 
 def _handle(args: argparse.Namespace) -> int:
     """Run the command with stdout guarded, flushed before the exit code is returned."""
-    from planner.lanes import process_count  # here: every command's start-up need not import it
+    from planner.processes import process_count
     process_count()   # SPACEBED_PROCESSES checked before any work
     check_cache_env()
     stdout = sys.stdout

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -36,9 +35,8 @@ def _progress(step: int, total: int, text: str) -> None:
 def _table(limits: Sequence[LimitReport], fidelity: dict[str, float]) -> None:
     print(f"{'limit':<26}{'worst':>12}{'bound':>12}{'margin':>12}  {'unit':<12}ok   where")
     for limit in limits:
-        undefined = math.isnan(limit.worst)   # a limit without a value is never shown as a number
-        worst = f"{'undefined':>12}" if undefined else f"{limit.worst:>12.5g}"
-        margin = f"{'-':>12}" if undefined else f"{limit.margin:>12.5g}"
+        worst = f"{limit.worst:>12.5g}" if limit.defined else f"{'undefined':>12}"
+        margin = f"{limit.margin:>12.5g}" if limit.defined else f"{'-':>12}"
         print(f"{limit.name:<26}{worst}{limit.bound:>12.5g}{margin}  {limit.unit:<12}"
               f"{'yes' if limit.ok else 'NO ':<5}{limit.where}")
     _figures(fidelity)
@@ -59,23 +57,11 @@ def _import_figures() -> None:
 
 
 def view_command(args: argparse.Namespace) -> int:
-    """``spacebed view``; a damaged archive of the run folder is bad input (the view's reader lets
-    zipfile's errors through)."""
-    import zipfile
-    import zlib
-
     from planner.output import check_out_file
     from studies.view import write_view
     run_dir = _given_path("RUN_DIR", args.run_dir)
     out = None if args.out is None else check_out_file(_given_path("--out", args.out), args.force)
-    for archive in (run_dir / "plan.npz", run_dir / "verification.npz"):
-        if archive.is_file() and not zipfile.is_zipfile(archive):
-            raise InputError(f"{archive}: not a NumPy .npz archive (not a zip file): a damaged run folder")
-    try:
-        written = write_view(run_dir, out)
-    except (zipfile.BadZipFile, zlib.error, EOFError) as error:
-        raise InputError(f"{run_dir}: a damaged .npz archive ({error}): a damaged run folder") from error
-    print(f"wrote {written}: open it in a browser (one file, no network needed)")
+    print(f"wrote {write_view(run_dir, out)}: open it in a browser (one file, no network needed)")
     return EXIT_OK
 
 

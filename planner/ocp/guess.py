@@ -93,10 +93,12 @@ def clear_goal(setup: Setup, kernels: PointKernels, goal: Goal, goal_q: np.ndarr
     the module), else ``goal_q``; of those the first whose segment from the start has finite rows
     (:func:`undefined_along`).  Where neither has, raises UnreachableTargetError naming the goal
     (:func:`planner.problem.refuse_guess_path`)."""
-    for candidate in (_clear_posture(setup, kernels, goal, goal_q, bounds), goal_q):
-        if undefined_along(setup, kernels, candidate) is None:
-            return candidate
-    share = undefined_along(setup, kernels, goal_q) or 0.0
+    clear = _clear_posture(setup, kernels, goal, goal_q, bounds)
+    if clear is not goal_q and undefined_along(setup, kernels, clear) is None:
+        return clear
+    share = undefined_along(setup, kernels, goal_q)     # the IK goal's own segment, checked once
+    if share is None:
+        return goal_q
     start = np.asarray(setup.targets.start_q, dtype=float)
     refuse_guess_path(setup.scenario, setup.robot, setup.arms, start + share * (goal_q - start), share)
 

@@ -10,7 +10,7 @@ clearance, which no plan could then keep.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn
@@ -20,7 +20,7 @@ import pinocchio as pin
 
 from dynamics.collision import CollisionScene
 from dynamics.errors import SuspensionReachError
-from dynamics.geometry import Box, Capsule, CollisionModel
+from dynamics.geometry import CollisionModel, point_distance
 from dynamics.robot import RobotModel
 from dynamics.suspension import SuspensionArm
 from dynamics.testbed import suspension_for
@@ -89,14 +89,24 @@ def _check_followable(ctx: Context, scenario: Scenario, robot: RobotModel, q: np
 
     ``keys``: robot arm name -> (key, value) to blame for that arm.
     """
+    failed = _unfollowable(robot, suspension_for(robot, scenario.rig_params()), q)
+    if failed is not None:
+        key, value = keys[failed[0]]
+        ctx.unreachable(key, value, f"the suspension arm cannot follow the gimbals: {failed[1]}")
+
+
+def _unfollowable(robot: RobotModel, arms: Sequence[SuspensionArm], q: np.ndarray
+                  ) -> tuple[str, SuspensionReachError] | None:
+    """The robot arm whose gimbals at ``q`` (nq,) the first suspension arm of ``arms`` cannot follow,
+    with why; None where every one can."""
     gimbals = gimbal_positions(robot, robot.model.createData(), q)
     arm_of_frame = {g: arm.name for arm in robot_arms(robot) for g in arm.gimbal_frames}
-    for i, suspension in enumerate(suspension_for(robot, scenario.rig_params())):
+    for i, suspension in enumerate(arms):
         try:
             suspension.inverse_kinematics(gimbals[2 * i: 2 * i + 2])
         except SuspensionReachError as error:
-            key, value = keys[arm_of_frame[robot.gimbal_frames[2 * i]]]
-            ctx.unreachable(key, value, f"the suspension arm cannot follow the gimbals: {error}")
+            return arm_of_frame[robot.gimbal_frames[2 * i]], error
+    return None
 
 
 def _goal_keys(scenario: Scenario) -> dict[str, tuple[str, object]]:
@@ -144,17 +154,11 @@ def refuse_guess_path(scenario: Scenario, robot: RobotModel, arms: tuple[Suspens
     motion from the start passes the posture ``q`` (nq,), ``share`` (0..1) of the way, where a
     suspension arm cannot follow the gimbals: the OCP's initial guess has no value there."""
     ctx = _context_of(scenario)
-    gimbals = gimbal_positions(robot, robot.model.createData(), q)
-    arm_of_frame = {g: arm.name for arm in robot_arms(robot) for g in arm.gimbal_frames}
     keys = ({a.name: (f"waypoints[{len(scenario.waypoints) - 1}]", list(scenario.waypoints[-1]))
              for a in robot_arms(robot)} if scenario.waypoints else _goal_keys(scenario))
-    why, key, value = "the suspension kinematics have no value there", *next(iter(keys.values()))
-    for i, suspension in enumerate(arms):
-        try:
-            suspension.inverse_kinematics(gimbals[2 * i: 2 * i + 2])
-        except SuspensionReachError as error:
-            why, (key, value) = str(error), keys[arm_of_frame[robot.gimbal_frames[2 * i]]]
-            break
+    failed = _unfollowable(robot, arms, q)
+    why, (key, value) = (("the suspension kinematics have no value there", next(iter(keys.values())))
+                         if failed is None else (str(failed[1]), keys[failed[0]]))
     ctx.unreachable(key, value, f"the straight joint-space motion from the start to this goal's posture (the "
                     f"planner's initial guess) passes {share:.0%} of the way a posture the suspension arms cannot "
                     f"follow ({why}): allowed only goals whose straight motion from the start they can follow; "
@@ -191,17 +195,6 @@ def check_clear(scenario: Scenario, robot: RobotModel, arms: tuple[SuspensionArm
                          f"limits.clearance_m = {clearance:g} m apart")
 
 
-def _point_distance(shape: Capsule | Box, point_m: np.ndarray) -> float:
-    """Signed distance (m, negative inside) of the point ``point_m`` (3,) from ``shape``, both in
-    the shape's body frame."""
-    if isinstance(shape, Capsule):
-        start, axis = np.array(shape.start_m), np.array(shape.end_m) - np.array(shape.start_m)
-        along = float(np.clip(np.dot(point_m - start, axis) / max(float(np.dot(axis, axis)), 1e-300), 0.0, 1.0))
-        return float(np.linalg.norm(point_m - start - along * axis)) - shape.radius_m
-    local = np.abs(np.array(shape.rotation).T @ (point_m - np.array(shape.centre_m))) - np.array(shape.half_m)
-    return float(np.linalg.norm(np.maximum(local, 0.0)) + min(float(local.max()), 0.0))
-
-
 def _end_effector_ball(robot: RobotModel, collision: CollisionModel, frame: str, postures: tuple[np.ndarray, ...]
                        ) -> tuple[str, float] | None:
     """The body that carries the end effector ``frame`` (the nearest with exact shapes at or above
@@ -221,7 +214,7 @@ def _end_effector_ball(robot: RobotModel, collision: CollisionModel, frame: str,
         local.append(data.oMf[robot.frame_id(body.name)].actInv(data.oMf[robot.frame_id(frame)].translation))
     if np.ptp(np.array(local), axis=0).max() > 1e-9:
         return None
-    ball = max(-_point_distance(shape, local[0]) for shape in body.shapes)
+    ball = max(-point_distance(shape, local[0]) for shape in body.shapes)
     return (body.name, ball) if ball > 0.0 else None
 
 
@@ -245,7 +238,7 @@ def _check_targets_off_base(scenario: Scenario, robot: RobotModel, collision: Co
             if other.joint > root or not other.exact or frozenset((body, other.name)) not in paired:
                 continue
             local = data.oMf[robot.frame_id(other.name)].actInv(np.asarray(goal.position_m, dtype=float))
-            gap = min(_point_distance(shape, local) for shape in other.shapes) - ball
+            gap = min(point_distance(shape, local) for shape in other.shapes) - ball
             if gap < clearance:
                 where = "inside" if gap + ball < 0.0 else f"{gap:.4g} m from"
                 ctx.fail(f"goal.{arm.name}.position", list(goal.position_m),

@@ -33,13 +33,15 @@ import traceback
 from dataclasses import dataclass, replace
 from typing import Any
 
+from planner.processes import PROCESSES_ENV
+
 CRASH_RETRIES = 1
 """A task whose child died is run again this many times in a fresh child."""
 
 PARENT_POLL_S = 1.0
 """How often a child checks that its parent is alive, s."""
 
-THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "SPACEBED_PROCESSES": "1"}
+THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", PROCESSES_ENV: "1"}
 """The child's environment: BLAS and OpenMP pools of one thread and verifications in one process
 (:mod:`planner.lanes`), as every worker thread of a sweep has its own child (pools of one thread
 per core in each would oversubscribe the cores)."""

@@ -163,10 +163,9 @@ class _Layout:
 
     def covariances(self, values: np.ndarray, covariance: np.ndarray) -> np.ndarray:
         """Per quantity, the covariance (4, nw, nw) of the wires' values from that of the fitted vector."""
-        index = np.cumsum([0] + [1 if shared else self.nw for shared in self.shared])
         out = np.empty((len(self.shared), self.nw, self.nw))
-        for i, shared in enumerate(self.shared):
-            rows = np.zeros(self.nw, dtype=int) + index[i] if shared else np.arange(index[i], index[i + 1])
+        for i, part in enumerate(self._split(np.arange(covariance.shape[0]))):
+            rows = np.broadcast_to(part, self.nw)                         # a shared value: one row for every wire
             scale = values[i] if i == VELOCITY else np.ones(self.nw)     # d exp(x)/dx at the value
             out[i] = scale[:, None] * covariance[np.ix_(rows, rows)] * scale[None, :]
         return out

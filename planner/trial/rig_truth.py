@@ -20,6 +20,7 @@ from dynamics.params import RigParams, TensionLoopParams
 from dynamics.simulate import RigValues, TensionLoops
 from planner.errors import InputError, printable
 from planner.problem import TENSION_LOOP_RANGES
+from planner.problem.validate import Range
 from planner.setup import Setup
 
 MAX_LOOP_FREQUENCY_HZ = 100.0
@@ -31,48 +32,43 @@ MAX_DAMPING_RATIO = 10.0
 
 @dataclass(frozen=True)
 class Key:
-    """One override: what it is (with its unit), the allowed values, whether one wire may
-    differ, and its least value (``low_open``: the least value itself is not allowed)."""
+    """One override: what it is (with its unit), whether one wire may differ, and the values it allows
+    (finite, in ``allowed_range``)."""
 
     meaning: str
     per_wire: bool
-    low: float = -math.inf
-    low_open: bool = False
-    high: float = math.inf
+    allowed_range: Range
 
     def allows(self, value: float) -> bool:
         """Whether ``value`` is in range."""
-        above = value > self.low if self.low_open else value >= self.low
-        return math.isfinite(value) and above and value <= self.high
+        return math.isfinite(value) and self.allowed_range.contains(value)
 
     @property
     def allowed(self) -> str:
         """The range in words."""
-        low = "" if self.low == -math.inf else f"{'>' if self.low_open else '>='} {self.low:g}"
-        high = "" if self.high == math.inf else f"<= {self.high:g}"
+        r = self.allowed_range
+        low = "" if r.low == -math.inf else f"{'>' if r.low_open else '>='} {r.low:g}"
+        high = "" if r.high == math.inf else f"{'<' if r.high_open else '<='} {r.high:g}"
         return " and ".join(p for p in (low, high) if p) or "any finite number"
 
 
-def _as_scenario(name: str) -> tuple[float, bool, float]:
-    """(low, low_open, high) of the scenario's range of ``[rig].name``: a trial's rig is one a
-    scenario could declare."""
-    allowed = TENSION_LOOP_RANGES[name]
-    return allowed.low, allowed.low_open, allowed.high
-
+_SCENARIO = TENSION_LOOP_RANGES
+"""A trial's rig is one a scenario could declare: the ranges of its ``[rig]`` keys."""
 
 KEYS: dict[str, Key] = {
     "pulley_friction_N": Key("Coulomb friction of the pulleys reflected to the wire, N, before compensation",
-                             False, *_as_scenario("pulley_friction_N")),
+                             False, _SCENARIO["pulley_friction_N"]),
     "friction_compensation": Key("fraction of the pulley friction the servo cancels, 0..1", False,
-                                 *_as_scenario("friction_compensation")),
-    "residual_friction_N": Key("pulley friction left after compensation, N", True, *_as_scenario("pulley_friction_N")),
+                                 _SCENARIO["friction_compensation"]),
+    "residual_friction_N": Key("pulley friction left after compensation, N", True, _SCENARIO["pulley_friction_N"]),
     "friction_velocity_m_s": Key("pay-out speed of the friction's tanh smoothing, m/s", True,
-                                 *_as_scenario("friction_velocity_m_s")),
-    "effective_mass_kg": Key("pulley inertia reflected to the wire, kg", True, *_as_scenario("effective_mass_kg")),
-    "sensor_bias_N": Key("tension sensor bias (measured minus true), N", True, *_as_scenario("sensor_bias_N")),
-    "natural_frequency_hz": Key("tension servo's closed-loop natural frequency, Hz", True, 0.0, True,
-                                MAX_LOOP_FREQUENCY_HZ),
-    "damping_ratio": Key("tension servo's closed-loop damping ratio, -", True, 0.0, True, MAX_DAMPING_RATIO),
+                                 _SCENARIO["friction_velocity_m_s"]),
+    "effective_mass_kg": Key("pulley inertia reflected to the wire, kg", True, _SCENARIO["effective_mass_kg"]),
+    "sensor_bias_N": Key("tension sensor bias (measured minus true), N", True, _SCENARIO["sensor_bias_N"]),
+    "natural_frequency_hz": Key("tension servo's closed-loop natural frequency, Hz", True,
+                                Range("Hz", 0.0, MAX_LOOP_FREQUENCY_HZ, low_open=True)),
+    "damping_ratio": Key("tension servo's closed-loop damping ratio, -", True,
+                         Range("-", 0.0, MAX_DAMPING_RATIO, low_open=True)),
 }
 """The rig values a trial may change, in the ranges a scenario's ``[rig]`` allows."""
 
